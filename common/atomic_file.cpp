@@ -1,0 +1,112 @@
+#include "common/atomic_file.h"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+namespace loom {
+
+Result<AtomicFile> AtomicFile::create(const std::filesystem::path& final_path) {
+  AtomicFile f;
+  f.final_path_ = final_path;
+  std::filesystem::path dir = final_path.parent_path();
+  if (dir.empty()) dir = ".";
+  std::error_code ec;
+  if (!std::filesystem::is_directory(dir, ec))
+    return error("{}: cannot write: folder {} does not exist", final_path.string(), dir.string());
+  std::string pattern = (dir / ("." + final_path.filename().string() + ".tmp-XXXXXX")).string();
+  const int fd = ::mkstemp(pattern.data());
+  if (fd < 0)
+    return error("{}: cannot create a temporary file: {}", final_path.string(), std::strerror(errno));
+  ::fchmod(fd, 0644);
+  f.temp_path_ = pattern;
+  f.file_ = ::fdopen(fd, "wb");
+  if (!f.file_) {
+    ::close(fd);
+    std::filesystem::remove(f.temp_path_, ec);
+    return error("{}: cannot open a temporary file: {}", final_path.string(), std::strerror(errno));
+  }
+  return f;
+}
+
+AtomicFile::AtomicFile(AtomicFile&& other) noexcept { *this = std::move(other); }
+
+AtomicFile& AtomicFile::operator=(AtomicFile&& other) noexcept {
+  if (this != &other) {
+    discard();
+    final_path_ = std::move(other.final_path_);
+    temp_path_ = std::move(other.temp_path_);
+    file_ = other.file_;
+    committed_ = other.committed_;
+    other.file_ = nullptr;
+    other.temp_path_.clear();
+    other.committed_ = false;
+  }
+  return *this;
+}
+
+AtomicFile::~AtomicFile() { discard(); }
+
+void AtomicFile::discard() {
+  if (file_) {
+    std::fclose(file_);
+    file_ = nullptr;
+  }
+  if (!committed_ && !temp_path_.empty()) {
+    std::error_code ec;
+    std::filesystem::remove(temp_path_, ec);
+  }
+  temp_path_.clear();
+}
+
+Status AtomicFile::write(std::span<const std::byte> bytes) {
+  if (!file_) return error("{}: write after close", final_path_.string());
+  if (!bytes.empty() && std::fwrite(bytes.data(), 1, bytes.size(), file_) != bytes.size())
+    return error("{}: write failed: {}", final_path_.string(), std::strerror(errno));
+  return Status::ok();
+}
+
+Status AtomicFile::write(std::string_view text) {
+  return write(std::as_bytes(std::span<const char>(text.data(), text.size())));
+}
+
+Status AtomicFile::commit() {
+  if (committed_) return Status::ok();
+  if (file_) {
+    const bool flushed = std::fflush(file_) == 0 && ::fsync(::fileno(file_)) == 0;
+    const bool closed = std::fclose(file_) == 0;
+    file_ = nullptr;
+    if (!flushed || !closed)
+      return error("{}: cannot finish writing: {}", final_path_.string(), std::strerror(errno));
+  }
+  if (::rename(temp_path_.c_str(), final_path_.c_str()) != 0)
+    return error("{}: cannot move the finished file into place: {}", final_path_.string(),
+                 std::strerror(errno));
+  committed_ = true;
+  return Status::ok();
+}
+
+Status write_file_atomic(const std::filesystem::path& path, std::string_view text) {
+  auto file = AtomicFile::create(path);
+  if (!file) return file.status();
+  LOOM_RETURN_IF_ERROR(file->write(text));
+  return file->commit();
+}
+
+Result<std::string> read_file(const std::filesystem::path& path) {
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) return error("{}: no such file", path.string());
+  if (std::filesystem::is_directory(path, ec)) return error("{}: is a folder, not a file", path.string());
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return error("{}: cannot open for reading: {}", path.string(), std::strerror(errno));
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  if (in.bad()) return error("{}: read failed", path.string());
+  return ss.str();
+}
+
+}  // namespace loom

@@ -1,0 +1,62 @@
+// Measurement records every program can write as JSON (`--stats FILE.json`),
+// timers, and process memory figures.
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <filesystem>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "common/status.h"
+
+namespace loom {
+
+// Wall-clock stopwatch.
+class Timer {
+ public:
+  Timer() : start_(std::chrono::steady_clock::now()) {}
+  void reset() { start_ = std::chrono::steady_clock::now(); }
+  double seconds() const {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  }
+
+ private:
+  std::chrono::steady_clock::time_point start_;
+};
+
+// A JSON object of measurements. Keys use '/' for nesting: set("time/render_s", 1.5).
+class Stats {
+ public:
+  void set(const std::string& key, nlohmann::json value);
+  void add(const std::string& key, double amount);  // accumulates a number
+  const nlohmann::json& json() const { return root_; }
+  nlohmann::json& json() { return root_; }
+  // Pretty JSON, written atomically.
+  Status write(const std::filesystem::path& path) const;
+
+ private:
+  nlohmann::json root_ = nlohmann::json::object();
+};
+
+// Records the wall time between construction and destruction under `key`.
+class ScopedPhase {
+ public:
+  ScopedPhase(Stats& stats, std::string key) : stats_(stats), key_(std::move(key)) {}
+  ~ScopedPhase() { stats_.add(key_, timer_.seconds()); }
+  ScopedPhase(const ScopedPhase&) = delete;
+  ScopedPhase& operator=(const ScopedPhase&) = delete;
+
+ private:
+  Stats& stats_;
+  std::string key_;
+  Timer timer_;
+};
+
+// Peak resident set size of this process so far, in bytes.
+uint64_t peak_resident_bytes();
+// Current resident set size in bytes (0 where unknown).
+uint64_t current_resident_bytes();
+
+}  // namespace loom

@@ -1,0 +1,24 @@
+# One GoogleTest binary per library; files under tests/unit/<library>/.
+include(GoogleTest)
+
+function(loom_test_binary name folder)
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/${folder}/*.cpp)
+  if(NOT sources)
+    return()
+  endif()
+  add_executable(${name} ${sources})
+  target_link_libraries(${name} PRIVATE ${ARGN} GTest::gtest GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE
+    LOOM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    LOOM_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  loom_target_defaults(${name})
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS ${folder})
+endfunction()
+
+loom_test_binary(loom_common_tests common loom_common)
+loom_test_binary(loom_formats_tests formats loom_formats)
+loom_test_binary(loom_renderer_tests renderer loom_renderer)
+
+if(LOOM_BUILD_BENCHMARKS)
+  add_subdirectory(bench)
+endif()
