@@ -7,6 +7,8 @@
 #include <mutex>
 #include <string>
 
+#include <unistd.h>
+
 #include "common/stats.h"
 
 namespace loom {
@@ -20,6 +22,9 @@ class Progress {
   ~Progress();  // finishes the line
   Progress(const Progress&) = delete;
   Progress& operator=(const Progress&) = delete;
+
+  // Whether stderr is a terminal (where a bar is drawn by default).
+  static bool stderr_is_terminal() { return ::isatty(STDERR_FILENO) != 0; }
 
   void advance(uint64_t units = 1);
   void finish();

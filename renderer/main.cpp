@@ -1,1 +1,118 @@
-int main() { return 1; }  // placeholder, being written
+// loom-render: renders a scene file to an EXR (and optionally a PNG preview).
+#include <cstdio>
+#include <filesystem>
+#include <string>
+
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+
+#include "common/image.h"
+#include "common/stats.h"
+#include "formats/scene.h"
+#include "renderer/path_tracer.h"
+#include "renderer/render_scene.h"
+
+namespace {
+
+struct Options {
+  std::string scene;
+  std::string output;
+  std::string method = "path";
+  std::string preview;
+  std::string stats;
+  int spp = 16;
+  uint64_t seed = 1;
+  int threads = 0;
+  int width = 0, height = 0;
+  float exposure = 0.0f;
+  bool half = false;
+  bool quiet = false;
+};
+
+int fail(const std::string& message) {
+  std::fprintf(stderr, "loom-render: %s\n", message.c_str());
+  return 1;
+}
+
+int run(const Options& opt) {
+  using namespace loom;
+  Stats stats;
+  const Timer total;
+  Timer phase;
+  auto scene = load_scene(opt.scene);
+  if (!scene) return fail(scene.message());
+  stats.set("time/load_s", phase.seconds());
+
+  phase.reset();
+  auto geometry = render::RenderScene::build(*scene, "--method path (the explicit form of textured scenes arrives with the radiosity issue)");
+  if (!geometry) return fail(geometry.message());
+  stats.set("time/build_s", phase.seconds());
+  stats.set("scene/triangles", geometry->triangles().size());
+
+  render::PathTracerOptions pt;
+  pt.spp = opt.spp;
+  pt.seed = opt.seed;
+  pt.threads = opt.threads;
+  pt.width = opt.width;
+  pt.height = opt.height;
+  pt.progress = !opt.quiet;
+  auto image = render::render_path(*geometry, scene->camera, pt, stats);
+  if (!image) return fail(fmt::format("{}: {}", opt.scene, image.message()));
+
+  phase.reset();
+  if (Status s = write_exr(opt.output, *image, opt.half ? ExrPixelType::kHalf : ExrPixelType::kFloat); !s)
+    return fail(s.message());
+  if (!opt.preview.empty())
+    if (Status s = write_png(opt.preview, *image, opt.exposure); !s) return fail(s.message());
+  stats.set("time/write_s", phase.seconds());
+  stats.set("time/total_s", total.seconds());
+  stats.set("method", opt.method);
+  stats.set("seed", opt.seed);
+  stats.set("threads", opt.threads);
+  stats.set("memory/peak_rss_bytes", peak_resident_bytes());
+  stats.set("output", opt.output);
+  if (!opt.stats.empty())
+    if (Status s = stats.write(opt.stats); !s) return fail(s.message());
+
+  const auto& j = stats.json();
+  const double rays = j["rays"]["total"].get<double>();
+  const double render_s = j["time"]["render_s"].get<double>();
+  std::printf("loom-render: wrote %s%s%s\n", opt.output.c_str(), opt.preview.empty() ? "" : " and ",
+              opt.preview.c_str());
+  std::printf("loom-render: %dx%d, %d spp, %.2f s render (%.2f s total), %.1f M rays, %.2f M rays/s, peak %.0f MiB\n",
+              image->width(), image->height(), opt.spp, render_s, total.seconds(), rays * 1e-6,
+              render_s > 0 ? rays * 1e-6 / render_s : 0.0, double(peak_resident_bytes()) / (1024.0 * 1024.0));
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Options opt;
+  CLI::App app{
+      "loom-render: renders a Loom scene (JSON) to a linear-radiance OpenEXR image.\n"
+      "Example: loom-render assets/scenes/cornell_box.json -o cornell.exr --spp 64 --preview cornell.png"};
+  app.add_option("scene", opt.scene, "Scene file (JSON; see docs/scene-format.md)")->required();
+  app.add_option("-o,--output", opt.output, "Output EXR (linear radiance, written atomically)")->required();
+  app.add_option("--method", opt.method, "Rendering method: path (the unbiased reference path tracer)")
+      ->check(CLI::IsMember({"path"}));
+  app.add_option("--spp", opt.spp, "Samples per pixel (1..1048576)")->check(CLI::Range(1, loom::render::kMaxSpp));
+  app.add_option("--seed", opt.seed, "Random seed; the same seed gives the same image on any thread count");
+  app.add_option("--threads", opt.threads, "Worker threads (0 = all cores, at most 1024)")
+      ->check(CLI::Range(0, loom::render::kMaxThreads));
+  app.add_option("--width", opt.width, "Override the camera's image width (1..16384)")
+      ->check(CLI::Range(1, loom::kMaxImageSide));
+  app.add_option("--height", opt.height, "Override the camera's image height (1..16384)")
+      ->check(CLI::Range(1, loom::kMaxImageSide));
+  app.add_option("--preview", opt.preview, "Also write an 8-bit sRGB PNG preview");
+  app.add_option("--exposure", opt.exposure, "Preview exposure in stops (PNG only)");
+  app.add_flag("--half", opt.half, "Write half-float EXR channels instead of float");
+  app.add_option("--stats", opt.stats, "Write measurements (times, rays, memory) as JSON");
+  app.add_flag("-q,--quiet", opt.quiet, "No progress bar");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  return run(opt);
+}

@@ -1,0 +1,196 @@
+#include "renderer/path_tracer.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <numeric>
+#include <vector>
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+#include "common/progress.h"
+#include "common/rng.h"
+#include "common/sampling.h"
+#include "renderer/camera.h"
+
+namespace loom::render {
+
+namespace {
+
+constexpr int kTileSize = 16;
+
+// Moves a ray origin off the surface along the normal of the side it leaves from,
+// far enough to clear float error at this position and scene size.
+Vec3 offset_origin(Vec3 p, Vec3 side_normal, float scene_scale) {
+  const float magnitude = std::max({std::fabs(p.x), std::fabs(p.y), std::fabs(p.z)});
+  const float eps = std::max(1e-5f * scene_scale, 3e-6f * magnitude);
+  return p + side_normal * eps;
+}
+
+class PathIntegrator {
+ public:
+  PathIntegrator(const RenderScene& scene, const PathTracerOptions& options)
+      : scene_(scene), options_(options) {}
+
+  // Radiance arriving along `ray` (unit direction).
+  Rgb radiance(Ray ray, Rng& rng, PathTracerCounters& counters) const {
+    Rgb result(0.0f), beta(1.0f);
+    float bsdf_pdf_prev = 0;  // solid-angle density of the direction that produced `ray`
+    for (int depth = 0; depth < options_.max_depth; ++depth) {
+      const Hit hit = scene_.rays().intersect(ray);
+      if (!hit.valid()) break;  // no environment light: rays that escape carry nothing
+      const uint32_t tri_index = scene_.triangle_index(hit);
+      const Triangle& tri = scene_.triangles()[tri_index];
+      const Vec3 wo = -ray.dir;
+      const float cos_front = dot(tri.normal, wo);
+
+      // Emission seen along the ray, weighted against light sampling by MIS.
+      if (cos_front > 0 && !tri.emission.is_black()) {
+        if (depth == 0) {
+          result += beta * tri.emission;
+        } else {
+          const float light_pdf = scene_.emitter_pdf_area(tri_index) * hit.t * hit.t / cos_front;
+          result += beta * tri.emission * power_heuristic(bsdf_pdf_prev, light_pdf);
+        }
+      }
+      if (tri.albedo.is_black()) break;
+
+      const Vec3 p = ray.origin + ray.dir * hit.t;
+      const Vec3 n = cos_front >= 0 ? tri.normal : -tri.normal;  // two-sided: face the viewer
+      const Vec3 origin = offset_origin(p, n, scene_.scale());
+      const Rgb brdf = tri.albedo * kInvPi;
+
+      // Next-event estimation.
+      if (scene_.has_emitters()) {
+        const float u_pick = rng.uniform();
+        const float u1 = rng.uniform(), u2 = rng.uniform();
+        const EmitterSample light = scene_.sample_emitter(u_pick, u1, u2);
+        Vec3 to_light = light.point - origin;
+        const float dist2 = dot(to_light, to_light);
+        const float dist = std::sqrt(dist2);
+        const Vec3 wi = to_light / dist;
+        const float cos_surface = dot(n, wi);
+        const float cos_light = -dot(light.normal, wi);
+        if (cos_surface > 0 && cos_light > 0 && dist2 > 0) {
+          Ray shadow{origin, to_light, 0.0f, 1.0f - 1e-4f};
+          ++counters.shadow_rays;
+          if (!scene_.rays().occluded(shadow)) {
+            const float light_pdf = light.pdf_area * dist2 / cos_light;
+            const float weight = power_heuristic(light_pdf, cos_surface * kInvPi);
+            result += beta * brdf * light.radiance * (cos_surface * weight / light_pdf);
+          }
+        }
+      }
+
+      // Continue by cosine-weighted sampling: f cos / pdf = albedo.
+      const Vec3 local = sample_cosine_hemisphere(rng.uniform(), rng.uniform());
+      const Vec3 wi = Frame::from_normal(n).to_world(local);
+      bsdf_pdf_prev = cosine_hemisphere_pdf(local.z);
+      if (!(bsdf_pdf_prev > 0)) break;
+      beta *= tri.albedo;
+      if (depth + 1 >= options_.rr_start_depth) {
+        const float survive = std::min(0.95f, beta.max_component());
+        if (rng.uniform() >= survive) break;
+        beta *= 1.0f / survive;
+      }
+      ray = Ray{origin, normalize(wi)};
+      ++counters.bounce_rays;
+    }
+    return result;
+  }
+
+ private:
+  const RenderScene& scene_;
+  const PathTracerOptions& options_;
+};
+
+}  // namespace
+
+Result<Image> render_path(const RenderScene& scene, const SceneCamera& camera_desc,
+                          const PathTracerOptions& options, Stats& stats) {
+  const int width = options.width > 0 ? options.width : camera_desc.width;
+  const int height = options.height > 0 ? options.height : camera_desc.height;
+  if (width < 1 || height < 1 || width > kMaxImageSide || height > kMaxImageSide)
+    return error("image size {}x{} is out of range; expected 1..{} per side", width, height, kMaxImageSide);
+  if (options.spp < 1 || options.spp > kMaxSpp)
+    return error("--spp {} is out of range; expected 1..{}", options.spp, kMaxSpp);
+  if (options.threads < 0 || options.threads > kMaxThreads)
+    return error("--threads {} is out of range; expected 0 (all cores) ..{}", options.threads, kMaxThreads);
+
+  const PinholeCamera camera(camera_desc, width, height);
+  const PathIntegrator integrator(scene, options);
+  Image image(width, height);
+  if (options.variance_out) *options.variance_out = Image(width, height);
+
+  const int tiles_x = (width + kTileSize - 1) / kTileSize;
+  const int tiles_y = (height + kTileSize - 1) / kTileSize;
+  const int tile_count = tiles_x * tiles_y;
+  std::atomic<uint64_t> camera_rays{0}, bounce_rays{0}, shadow_rays{0};
+  Progress progress("path tracing", uint64_t(tile_count), options.progress && Progress::stderr_is_terminal());
+  const int spp = options.spp;
+  const Timer timer;
+
+  tbb::task_arena arena(options.threads > 0 ? options.threads : tbb::task_arena::automatic);
+  arena.execute([&] {
+    tbb::parallel_for(tbb::blocked_range<int>(0, tile_count), [&](const tbb::blocked_range<int>& range) {
+      enable_flush_denormals();
+      PathTracerCounters counters;
+      std::vector<uint32_t> rows(static_cast<size_t>(spp));
+      for (int tile = range.begin(); tile != range.end(); ++tile) {
+        const int x0 = (tile % tiles_x) * kTileSize, y0 = (tile / tiles_x) * kTileSize;
+        const int x1 = std::min(x0 + kTileSize, width), y1 = std::min(y0 + kTileSize, height);
+        for (int y = y0; y < y1; ++y) {
+          for (int x = x0; x < x1; ++x) {
+            const uint64_t pixel = uint64_t(y) * uint64_t(width) + uint64_t(x);
+            Rng rng(options.seed, pixel);
+            // n-rooks stratification: sample s takes column stratum s and a shuffled row stratum.
+            std::iota(rows.begin(), rows.end(), 0u);
+            for (uint32_t i = uint32_t(spp) - 1; i > 0; --i) std::swap(rows[i], rows[rng.uniform_below(i + 1)]);
+            Rgb sum(0.0f), sum_sq(0.0f);
+            for (int s = 0; s < spp; ++s) {
+              const float jx = (float(s) + rng.uniform()) / float(spp);
+              const float jy = (float(rows[size_t(s)]) + rng.uniform()) / float(spp);
+              const Ray ray = camera.ray(float(x) + std::min(jx, 0x1.fffffep-1f), float(y) + std::min(jy, 0x1.fffffep-1f));
+              ++counters.camera_rays;
+              Rgb value = integrator.radiance(ray, rng, counters);
+              sum += value;
+              sum_sq += value * value;
+            }
+            const Rgb mean = sum / float(spp);
+            image.at(x, y) = mean;
+            if (options.variance_out) {
+              Rgb var(0.0f);
+              if (spp > 1)
+                for (int c = 0; c < 3; ++c)
+                  var[c] = std::max(0.0f, (sum_sq[c] - float(spp) * mean[c] * mean[c]) / float(spp - 1)) / float(spp);
+              options.variance_out->at(x, y) = var;
+            }
+          }
+        }
+        progress.advance();
+      }
+      camera_rays += counters.camera_rays;
+      bounce_rays += counters.bounce_rays;
+      shadow_rays += counters.shadow_rays;
+    });
+  });
+  progress.finish();
+
+  const double seconds = timer.seconds();
+  const uint64_t total = camera_rays + bounce_rays + shadow_rays;
+  stats.add("time/render_s", seconds);
+  stats.set("rays/camera", camera_rays.load());
+  stats.set("rays/bounce", bounce_rays.load());
+  stats.set("rays/shadow", shadow_rays.load());
+  stats.set("rays/total", total);
+  stats.set("rays_per_second", seconds > 0 ? double(total) / seconds : 0.0);
+  stats.set("samples/per_pixel", spp);
+  stats.set("samples/total", uint64_t(spp) * uint64_t(width) * uint64_t(height));
+  stats.set("image/width", width);
+  stats.set("image/height", height);
+  return image;
+}
+
+}  // namespace loom::render

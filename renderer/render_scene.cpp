@@ -1,0 +1,120 @@
+#include "renderer/render_scene.h"
+
+#include <algorithm>
+
+#include "common/mesh.h"
+#include "common/sampling.h"
+
+namespace loom::render {
+
+namespace {
+
+void add_triangle(std::vector<Vec3>& positions, std::vector<uint32_t>& indices,
+                  std::vector<Triangle>& tris, Vec3 a, Vec3 b, Vec3 c, Rgb albedo, Rgb emission) {
+  Triangle t;
+  t.p0 = a;
+  t.e1 = b - a;
+  t.e2 = c - a;
+  const Vec3 n = cross(t.e1, t.e2);
+  t.area = 0.5f * length(n);
+  if (!(t.area > 0)) return;  // degenerate: no area, never hit, never sampled
+  t.normal = n / (2 * t.area);
+  t.albedo = albedo;
+  t.emission = emission;
+  const auto base = static_cast<uint32_t>(positions.size());
+  positions.insert(positions.end(), {a, b, c});
+  indices.insert(indices.end(), {base, base + 1, base + 2});
+  tris.push_back(t);
+}
+
+}  // namespace
+
+Result<RenderScene> RenderScene::build(const Scene& scene, const char* what) {
+  RenderScene rs;
+  std::vector<Vec3> positions;
+  std::vector<uint32_t> indices;
+  for (const SceneObject& obj : scene.objects) {
+    if (obj.texture >= 0)
+      return error("{}: {}: textured quads are not yet supported by {}", scene.path.string(), obj.location, what);
+    if (obj.type == ObjectType::kQuad) {
+      const SceneMaterial& m = scene.materials[size_t(obj.material)];
+      const auto& v = obj.vertices;
+      add_triangle(positions, indices, rs.triangles_, v[0], v[1], v[2], m.albedo, m.emission);
+      add_triangle(positions, indices, rs.triangles_, v[0], v[2], v[3], m.albedo, m.emission);
+    } else {
+      auto mesh = load_mesh(obj.file);
+      if (!mesh) return error("{}: {}: {}", scene.path.string(), obj.location, mesh.message());
+      for (size_t t = 0; t < mesh->triangle_count(); ++t) {
+        Rgb albedo, emission;
+        if (obj.material >= 0) {
+          albedo = scene.materials[size_t(obj.material)].albedo;
+          emission = scene.materials[size_t(obj.material)].emission;
+        } else {
+          const MeshMaterial& mm = mesh->materials[mesh->face_materials[t]];
+          albedo = mm.reflectance;
+          emission = mm.emission;
+        }
+        add_triangle(positions, indices, rs.triangles_, mesh->positions[mesh->indices[3 * t]],
+                     mesh->positions[mesh->indices[3 * t + 1]], mesh->positions[mesh->indices[3 * t + 2]],
+                     albedo, emission);
+      }
+    }
+  }
+  if (rs.triangles_.empty()) return error("{}: the scene has no surfaces to render", scene.path.string());
+
+  Vec3 lo = positions[0], hi = positions[0];
+  for (const Vec3& p : positions) {
+    lo = min(lo, p);
+    hi = max(hi, p);
+  }
+  rs.scale_ = std::max(length(hi - lo), 1e-6f);
+
+  // Emitters, picked in proportion to their power (area x mean radiance).
+  rs.emitter_pick_.assign(rs.triangles_.size(), 0.0f);
+  double total = 0;
+  std::vector<double> power;
+  for (uint32_t i = 0; i < rs.triangles_.size(); ++i) {
+    const Triangle& t = rs.triangles_[i];
+    if (t.emission.max_component() <= 0) continue;
+    rs.emitters_.push_back(i);
+    power.push_back(double(t.area) * double(t.emission.mean()));
+    total += power.back();
+  }
+  rs.emitter_cdf_.push_back(0.0f);
+  double acc = 0;
+  for (size_t k = 0; k < rs.emitters_.size(); ++k) {
+    acc += power[k];
+    rs.emitter_cdf_.push_back(static_cast<float>(acc / total));
+    rs.emitter_pick_[rs.emitters_[k]] = static_cast<float>(power[k] / total);
+  }
+  if (!rs.emitters_.empty()) rs.emitter_cdf_.back() = 1.0f;
+
+  auto device = RayDevice::create();
+  if (!device) return device.status();
+  rs.device_ = *device;
+  rs.rays_ = std::make_unique<RayScene>(rs.device_);
+  auto id = rs.rays_->add_triangles(positions, indices);
+  if (!id) return id.status();
+  rs.tri_offset_.assign(*id + 1, 0);
+  LOOM_RETURN_IF_ERROR(rs.rays_->commit());
+  return rs;
+}
+
+EmitterSample RenderScene::sample_emitter(float u_select, float u1, float u2) const {
+  // Binary search the cumulative power; the chosen interval's width is the pick probability.
+  const auto it = std::upper_bound(emitter_cdf_.begin() + 1, emitter_cdf_.end(), u_select);
+  const size_t k = std::min<size_t>(size_t(it - emitter_cdf_.begin()) - 1, emitters_.size() - 1);
+  const uint32_t tri_index = emitters_[k];
+  const Triangle& t = triangles_[tri_index];
+  const Vec2 b = sample_uniform_triangle(u1, u2);
+  EmitterSample s;
+  s.point = t.p0 + t.e1 * b.x + t.e2 * b.y;
+  s.normal = t.normal;
+  s.radiance = t.emission;
+  s.pdf_area = emitter_pick_[tri_index] / t.area;
+  return s;
+}
+
+float RenderScene::emitter_pdf_area(uint32_t tri) const { return emitter_pick_[tri] / triangles_[tri].area; }
+
+}  // namespace loom::render

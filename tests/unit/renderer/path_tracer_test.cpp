@@ -1,0 +1,190 @@
+// The reference path tracer against analytic answers and its own statistics.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <string>
+
+#include <fmt/format.h>
+
+#include "formats/scene.h"
+#include "renderer/path_tracer.h"
+#include "renderer/render_scene.h"
+
+namespace loom::render {
+namespace {
+
+Scene parse_or_die(const std::string& text) {
+  auto scene = parse_scene(text, "test.json", ".");
+  EXPECT_TRUE(scene.is_ok()) << scene.message();
+  return std::move(scene).value();
+}
+
+struct Rendered {
+  Image image;
+  Image variance;
+};
+
+Rendered render(const Scene& scene, int spp, uint64_t seed, int threads = 0) {
+  auto rs = RenderScene::build(scene, "test");
+  EXPECT_TRUE(rs.is_ok()) << rs.message();
+  PathTracerOptions options;
+  options.spp = spp;
+  options.seed = seed;
+  options.threads = threads;
+  options.progress = false;
+  Rendered out;
+  options.variance_out = &out.variance;
+  Stats stats;
+  auto image = render_path(*rs, scene.camera, options, stats);
+  EXPECT_TRUE(image.is_ok()) << image.message();
+  out.image = std::move(image).value();
+  return out;
+}
+
+// A closed unit cube, inward-facing, every wall with albedo a emitting Le.
+std::string furnace_scene(float albedo, float emission, int size) {
+  return fmt::format(R"({{
+    "camera": {{"eye": [0.5, 0.5, 0.5], "look_at": [0.9, 0.6, 0.7], "fov_y_deg": 120, "width": {2}, "height": {2}}},
+    "materials": {{"wall": {{"albedo": [{0}, {0}, {0}], "emission": [{1}, {1}, {1}]}}}},
+    "objects": [
+      {{"type": "quad", "material": "wall", "vertices": [[0,0,0],[0,0,1],[1,0,1],[1,0,0]]}},
+      {{"type": "quad", "material": "wall", "vertices": [[0,1,0],[1,1,0],[1,1,1],[0,1,1]]}},
+      {{"type": "quad", "material": "wall", "vertices": [[0,0,1],[0,1,1],[1,1,1],[1,0,1]]}},
+      {{"type": "quad", "material": "wall", "vertices": [[0,0,0],[1,0,0],[1,1,0],[0,1,0]]}},
+      {{"type": "quad", "material": "wall", "vertices": [[0,0,0],[0,1,0],[0,1,1],[0,0,1]]}},
+      {{"type": "quad", "material": "wall", "vertices": [[1,0,0],[1,0,1],[1,1,1],[1,1,0]]}}
+    ]}})", albedo, emission, size);
+}
+
+// White furnace: every path's expected radiance is Le / (1 - a), in every pixel.
+// The tolerance is 4.5 standard errors of the image mean (pixels are independent),
+// plus a per-pixel check at 6 standard errors.
+class WhiteFurnace : public ::testing::TestWithParam<float> {};
+
+TEST_P(WhiteFurnace, RadianceIsEmissionOverOneMinusAlbedo) {
+  const float albedo = GetParam();
+  const float emission = 0.7f;
+  const double expected = emission / (1.0 - albedo);
+  const Scene scene = parse_or_die(furnace_scene(albedo, emission, 24));
+  const Rendered r = render(scene, 32, 7);
+  for (int c = 0; c < 3; ++c) {
+    double sum = 0, var_sum = 0;
+    int outliers = 0;
+    const size_t n = r.image.pixels().size();
+    for (size_t i = 0; i < n; ++i) {
+      const double v = r.image.pixels()[i][c];
+      const double var = r.variance.pixels()[i][c];
+      sum += v;
+      var_sum += var;
+      if (std::fabs(v - expected) > 6 * std::sqrt(var) + 1e-6) ++outliers;
+    }
+    const double mean = sum / double(n);
+    const double std_error = std::sqrt(var_sum) / double(n);
+    EXPECT_NEAR(mean, expected, 4.5 * std_error) << "channel " << c << ", albedo " << albedo;
+    EXPECT_GT(std_error, 0.0);
+    EXPECT_LE(outliers, 1) << "pixels beyond 6 sigma";
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Albedos, WhiteFurnace, ::testing::Values(0.0f, 0.3f, 0.8f));
+
+// A one-sided square lamp of radiance L at height h above the centre of a large
+// black-backed Lambertian floor of albedo a: the floor's radiance below the lamp's
+// centre is a * L * F, with F the point-to-parallel-rectangle form factor.
+double parallel_rectangle_form_factor(double half_w, double half_d, double h) {
+  // Sum of four corner rectangles, each F = 1/(2 pi) [X/sqrt(1+X^2) atan(Y/sqrt(1+X^2)) + (X<->Y)].
+  const double x = half_w / h, y = half_d / h;
+  const double corner = (x / std::sqrt(1 + x * x) * std::atan(y / std::sqrt(1 + x * x)) +
+                         y / std::sqrt(1 + y * y) * std::atan(x / std::sqrt(1 + y * y))) /
+                        (2 * kPiD);
+  return 4 * corner;
+}
+
+TEST(PathTracer, FloorUnderSquareLampMatchesFormFactor) {
+  const double albedo = 0.6, radiance = 5.0, half = 0.5, height = 1.0;
+  // The camera looks at the floor point (0,0,0) from the side with a tiny field of view.
+  const std::string text = fmt::format(R"({{
+    "camera": {{"eye": [3, 0.8, 0], "look_at": [0, 0, 0], "fov_y_deg": 0.05, "width": 1, "height": 1}},
+    "materials": {{"floor": {{"albedo": [{0}, {0}, {0}]}},
+                   "lamp": {{"albedo": [0, 0, 0], "emission": [{1}, {1}, {1}]}}}},
+    "objects": [
+      {{"type": "quad", "material": "floor", "vertices": [[-50,0,-50],[-50,0,50],[50,0,50],[50,0,-50]]}},
+      {{"type": "quad", "material": "lamp", "vertices": [[-{2},{3},-{2}],[{2},{3},-{2}],[{2},{3},{2}],[-{2},{3},{2}]]}}
+    ]}})", albedo, radiance, half, height);
+  const Scene scene = parse_or_die(text);
+  const Rendered r = render(scene, 40000, 3);
+  const double expected = albedo * radiance * parallel_rectangle_form_factor(half, half, height);
+  const double sigma = std::sqrt(double(r.variance.at(0, 0)[0]));
+  EXPECT_NEAR(r.image.at(0, 0)[0], expected, 4.5 * sigma + 1e-3 * expected)
+      << "sigma " << sigma << " (1e-3 relative allowance for the pixel's finite footprint)";
+  EXPECT_LT(sigma, 0.01 * expected);
+}
+
+TEST(PathTracer, SameSeedSameImageOnAnyThreadCount) {
+  const Scene scene = parse_or_die(furnace_scene(0.5f, 1.0f, 20));
+  const Rendered a = render(scene, 4, 11, 1);
+  const Rendered b = render(scene, 4, 11, 2);
+  const Rendered c = render(scene, 4, 11, 0);
+  const Rendered d = render(scene, 4, 12, 0);
+  EXPECT_EQ(a.image.pixels(), b.image.pixels());
+  EXPECT_EQ(a.image.pixels(), c.image.pixels());
+  EXPECT_NE(a.image.pixels(), d.image.pixels());
+}
+
+// The Cornell box, small: mean squared error against a high-spp reference (another
+// seed) must fall like 1/spp. Over 4..256 spp the fitted log-log slope must be -1
+// within 0.15; the MSE estimates average ~1700 pixel-channels, so their own
+// relative scatter (~5%) moves the slope by far less than that.
+TEST(PathTracer, ErrorFallsLikeOneOverSpp) {
+  auto scene = load_scene(std::string(LOOM_SOURCE_DIR) + "/assets/scenes/cornell_box.json");
+  ASSERT_TRUE(scene.is_ok()) << scene.message();
+  scene->camera.width = 24;
+  scene->camera.height = 24;
+  const Rendered ref = render(*scene, 8192, 1000);
+  std::vector<double> xs, ys;
+  for (int spp : {4, 16, 64, 256}) {
+    const Rendered test = render(*scene, spp, 77);
+    double mse = 0;
+    for (size_t i = 0; i < ref.image.pixels().size(); ++i)
+      for (int c = 0; c < 3; ++c) {
+        const double d = double(test.image.pixels()[i][c]) - double(ref.image.pixels()[i][c]);
+        mse += d * d;
+      }
+    mse /= double(ref.image.pixels().size() * 3);
+    xs.push_back(std::log(double(spp)));
+    ys.push_back(std::log(mse));
+  }
+  double mx = 0, my = 0;
+  for (size_t i = 0; i < xs.size(); ++i) {
+    mx += xs[i] / double(xs.size());
+    my += ys[i] / double(xs.size());
+  }
+  double sxy = 0, sxx = 0;
+  for (size_t i = 0; i < xs.size(); ++i) {
+    sxy += (xs[i] - mx) * (ys[i] - my);
+    sxx += (xs[i] - mx) * (xs[i] - mx);
+  }
+  const double slope = sxy / sxx;
+  EXPECT_NEAR(slope, -1.0, 0.15);
+}
+
+TEST(RenderScene, TexturedQuadsAreRefusedClearly) {
+  // A textured quad parses (its pack exists) but the path tracer cannot draw it yet.
+  const std::string pack = std::string(LOOM_SOURCE_DIR) + "/assets/scenes/cube.obj";  // any existing file
+  const std::string text = fmt::format(R"({{
+    "camera": {{"eye": [0, 0, 5], "look_at": [0, 0, 0]}},
+    "textures": {{"wicker": {{"pack": "{}"}}}},
+    "objects": [{{"type": "quad", "texture": "wicker", "repeat": [2, 2], "vertices": [[0,0,0],[1,0,0],[1,1,0],[0,1,0]]}}]
+  }})", pack);
+  auto scene = parse_scene(text, "textured.json", ".");
+  ASSERT_TRUE(scene.is_ok()) << scene.message();
+  scene->path = "textured.json";
+  auto rs = RenderScene::build(*scene, "the path tracer");
+  ASSERT_FALSE(rs.is_ok());
+  EXPECT_NE(rs.message().find("textured.json"), std::string::npos) << rs.message();
+  EXPECT_NE(rs.message().find("/objects/0"), std::string::npos) << rs.message();
+  EXPECT_NE(rs.message().find("not yet supported"), std::string::npos) << rs.message();
+}
+
+}  // namespace
+}  // namespace loom::render
