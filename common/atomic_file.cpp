@@ -19,7 +19,11 @@ Result<AtomicFile> AtomicFile::create(const std::filesystem::path& final_path) {
   std::error_code ec;
   if (!std::filesystem::is_directory(dir, ec))
     return error("{}: cannot write: folder {} does not exist", final_path.string(), dir.string());
-  std::string pattern = (dir / ("." + final_path.filename().string() + ".tmp-XXXXXX")).string();
+  // Built piecewise: GCC 12 warns falsely (-Wrestrict) on a chained operator+ here.
+  std::string name = ".";
+  name += final_path.filename().string();
+  name += ".tmp-XXXXXX";
+  std::string pattern = (dir / name).string();
   const int fd = ::mkstemp(pattern.data());
   if (fd < 0)
     return error("{}: cannot create a temporary file: {}", final_path.string(), std::strerror(errno));

@@ -61,7 +61,7 @@ Result<ImageComparison> compare_images(const Image& reference, const Image& test
         const double ref = double(r[c]);
         row_sq += diff * diff;
         row_rel_sq += diff * diff / (ref * ref + kRelErrorEpsilon);
-        row_abs_rel += std::fabs(diff) / (std::fabs(ref) + kRelErrorEpsilon);
+        row_abs_rel += abs_rel_error(t[c], r[c]);
       }
       values += 3;
     }
@@ -118,8 +118,8 @@ std::string format_summary(const ImageComparison& c) {
   s += fmt::format("PSNR                {}   (peak {:.6g}, the reference's largest value)\n", psnr, c.peak);
   s += fmt::format("non-finite pixels   {}\n", c.nonfinite_pixels);
   if (c.nonfinite_pixels > 0)
-    s += fmt::format("warning: {} test pixels are NaN or infinite and were left out of the means\n",
-                     c.nonfinite_pixels);
+    s += fmt::format("warning: {} test pixel{} NaN or infinite and left out of the means\n",
+                     c.nonfinite_pixels, c.nonfinite_pixels == 1 ? " is" : "s are");
   return s;
 }
 

@@ -10,6 +10,7 @@
 #include <string>
 
 #include <ImathBox.h>
+#include <half.h>
 #include <ImfChannelList.h>
 #include <ImfFrameBuffer.h>
 #include <ImfHeader.h>
@@ -95,14 +96,26 @@ Status write_exr(const std::filesystem::path& path, const Image& image, ExrPixel
   try {
     const Imf::PixelType channel_type = type == ExrPixelType::kHalf ? Imf::HALF : Imf::FLOAT;
     Imf::Header header(image.width(), image.height());
-    for (const char* name : {"R", "G", "B"}) header.channels().insert(name, Imf::Channel(channel_type));
-    // The frame buffer stays float; OpenEXR converts to half when asked to.
+    const char* kNames[3] = {"R", "G", "B"};
+    for (const char* name : kNames) header.channels().insert(name, Imf::Channel(channel_type));
+    // OpenEXR converts pixel types when reading but not when writing, so a half
+    // file is written from a half copy (Imath's float -> half rounds to nearest).
     Imf::FrameBuffer frame;
-    const auto* base = reinterpret_cast<const char*>(image.pixels().data());
-    const size_t x_stride = sizeof(Rgb), y_stride = sizeof(Rgb) * size_t(image.width());
-    frame.insert("R", Imf::Slice(Imf::FLOAT, const_cast<char*>(base + offsetof(Rgb, r)), x_stride, y_stride));
-    frame.insert("G", Imf::Slice(Imf::FLOAT, const_cast<char*>(base + offsetof(Rgb, g)), x_stride, y_stride));
-    frame.insert("B", Imf::Slice(Imf::FLOAT, const_cast<char*>(base + offsetof(Rgb, b)), x_stride, y_stride));
+    std::vector<Imath::half> halves;
+    const char* base = reinterpret_cast<const char*>(image.pixels().data());
+    size_t x_stride = sizeof(Rgb), channel_stride = sizeof(float);
+    if (type == ExrPixelType::kHalf) {
+      halves.reserve(image.pixels().size() * 3);
+      for (const Rgb& p : image.pixels())
+        for (int c = 0; c < 3; ++c) halves.emplace_back(p[c]);
+      base = reinterpret_cast<const char*>(halves.data());
+      x_stride = 3 * sizeof(Imath::half);
+      channel_stride = sizeof(Imath::half);
+    }
+    const size_t y_stride = x_stride * size_t(image.width());
+    for (int c = 0; c < 3; ++c)
+      frame.insert(kNames[c], Imf::Slice(channel_type, const_cast<char*>(base + size_t(c) * channel_stride),
+                                         x_stride, y_stride));
     // OpenEXR opens the temporary file by name; the OutputFile is closed (end of
     // scope) before commit renames it.
     Imf::OutputFile out(file->temp_path().c_str(), header);

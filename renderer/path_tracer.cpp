@@ -146,12 +146,17 @@ Result<Image> render_path(const RenderScene& scene, const SceneCamera& camera_de
             const uint64_t pixel = uint64_t(y) * uint64_t(width) + uint64_t(x);
             Rng rng(options.seed, pixel);
             // n-rooks stratification: sample s takes column stratum s and a shuffled row stratum.
-            std::iota(rows.begin(), rows.end(), 0u);
-            for (uint32_t i = uint32_t(spp) - 1; i > 0; --i) std::swap(rows[i], rows[rng.uniform_below(i + 1)]);
+            if (options.stratify) {
+              std::iota(rows.begin(), rows.end(), 0u);
+              for (uint32_t i = uint32_t(spp) - 1; i > 0; --i) std::swap(rows[i], rows[rng.uniform_below(i + 1)]);
+            }
             Rgb sum(0.0f), sum_sq(0.0f);
             for (int s = 0; s < spp; ++s) {
-              const float jx = (float(s) + rng.uniform()) / float(spp);
-              const float jy = (float(rows[size_t(s)]) + rng.uniform()) / float(spp);
+              float jx = rng.uniform(), jy = rng.uniform();
+              if (options.stratify) {
+                jx = (float(s) + jx) / float(spp);
+                jy = (float(rows[size_t(s)]) + jy) / float(spp);
+              }
               const Ray ray = camera.ray(float(x) + std::min(jx, 0x1.fffffep-1f), float(y) + std::min(jy, 0x1.fffffep-1f));
               ++counters.camera_rays;
               Rgb value = integrator.radiance(ray, rng, counters);

@@ -22,6 +22,9 @@ struct PathTracerOptions {
   int width = 0, height = 0;      // 0: the scene camera's
   int rr_start_depth = 3;         // bounces before Russian roulette may stop a path
   int max_depth = 1024;           // safety net only: with albedo < 1 roulette ends paths long before
+  // n-rooks stratified sub-pixel positions (default); false draws them independently,
+  // which makes the estimator's error fall exactly like 1/spp (tests check that law).
+  bool stratify = true;
   bool progress = true;
   // Optional per-pixel variance of the pixel estimate (sample variance / spp), for tests.
   Image* variance_out = nullptr;

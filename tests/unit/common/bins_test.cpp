@@ -123,8 +123,12 @@ TEST(HemisphereBins, ProjectedSolidAngleIsBracketedByConcavityBounds) {
         const double slack = 1e-13;  // rounding of the sums
         EXPECT_GE(exact, lower - slack) << "N = " << n << " bin " << row * n + col;
         EXPECT_LE(exact, upper + slack) << "N = " << n << " bin " << row * n + col;
-        // The bracket is O(h^2) wide relative to the bin: the check is not vacuous.
-        EXPECT_LT(upper - lower, 1e-5 * bins.solid_angle());
+        // The bracket is narrow, so the check is not vacuous: where f is smooth a
+        // sub-cell's midpoint and corner rules differ by h^2/4 (f_aa or f_bb = -2),
+        // i.e. a relative width of h^2/4 over the bin; a sub-cell centred on the
+        // kink |a| = |b| at distance c <= 1 adds c*h/2, and there are m of them in
+        // a bin, adding at most n * h^2/4. Hence width <= (n + 2) h^2/4 * bin.
+        EXPECT_LE(upper - lower, (n + 2) * h * h / 4 * bins.solid_angle());
       }
   }
 }

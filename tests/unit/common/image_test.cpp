@@ -3,9 +3,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
-#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -70,8 +70,11 @@ Image random_image(int width, int height, uint64_t seed) {
 }
 
 std::string read_bytes(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+  std::ifstream in(p, std::ios::binary | std::ios::ate);
+  std::string bytes(static_cast<size_t>(in.tellg()), '\0');
+  in.seekg(0);
+  in.read(bytes.data(), std::streamsize(bytes.size()));
+  return bytes;
 }
 
 void write_bytes(const fs::path& p, const std::string& bytes) {
@@ -161,7 +164,8 @@ TEST_F(ImageTest, ExrHalfRoundTripWithinHalfPrecision) {
   for (Rgb& p : image.pixels())
     for (int c = 0; c < 3; ++c)
       p[c] = (rng.uniform() < 0.5f ? -1.0f : 1.0f) * std::exp2(rng.uniform() * 24.0f - 12.0f);
-  ASSERT_TRUE(write_exr(path("h.exr"), image, ExrPixelType::kHalf));
+  const Status written = write_exr(path("h.exr"), image, ExrPixelType::kHalf);
+  ASSERT_TRUE(written) << written.message();
   auto back = read_exr(path("h.exr"));
   ASSERT_TRUE(back) << back.message();
   for (size_t i = 0; i < image.pixels().size(); ++i)
@@ -254,7 +258,9 @@ TEST_F(ImageTest, CorruptedExrNeverCrashes) {
       bad[at] = char(static_cast<unsigned char>(bad[at]) ^ flip);
       write_bytes(path("bad.exr"), bad);
       auto image = read_exr(path("bad.exr"));
-      if (!image) ASSERT_NE(image.message().find("bad.exr"), std::string::npos) << image.message();
+      if (!image) {
+        ASSERT_NE(image.message().find("bad.exr"), std::string::npos) << image.message();
+      }
     }
 }
 

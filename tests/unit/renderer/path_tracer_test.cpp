@@ -24,13 +24,14 @@ struct Rendered {
   Image variance;
 };
 
-Rendered render(const Scene& scene, int spp, uint64_t seed, int threads = 0) {
+Rendered render(const Scene& scene, int spp, uint64_t seed, int threads = 0, bool stratify = true) {
   auto rs = RenderScene::build(scene, "test");
   EXPECT_TRUE(rs.is_ok()) << rs.message();
   PathTracerOptions options;
   options.spp = spp;
   options.seed = seed;
   options.threads = threads;
+  options.stratify = stratify;
   options.progress = false;
   Rendered out;
   options.variance_out = &out.variance;
@@ -64,7 +65,7 @@ class WhiteFurnace : public ::testing::TestWithParam<float> {};
 TEST_P(WhiteFurnace, RadianceIsEmissionOverOneMinusAlbedo) {
   const float albedo = GetParam();
   const float emission = 0.7f;
-  const double expected = emission / (1.0 - albedo);
+  const double expected = double(emission) / (1.0 - double(albedo));
   const Scene scene = parse_or_die(furnace_scene(albedo, emission, 24));
   const Rendered r = render(scene, 32, 7);
   for (int c = 0; c < 3; ++c) {
@@ -80,8 +81,10 @@ TEST_P(WhiteFurnace, RadianceIsEmissionOverOneMinusAlbedo) {
     }
     const double mean = sum / double(n);
     const double std_error = std::sqrt(var_sum) / double(n);
-    EXPECT_NEAR(mean, expected, 4.5 * std_error) << "channel " << c << ", albedo " << albedo;
-    EXPECT_GT(std_error, 0.0);
+    EXPECT_NEAR(mean, expected, 4.5 * std_error + 1e-6 * expected) << "channel " << c << ", albedo " << albedo;
+    if (albedo > 0) {
+      EXPECT_GT(std_error, 0.0);
+    }  // with albedo 0 every path is exactly Le
     EXPECT_LE(outliers, 1) << "pixels beyond 6 sigma";
   }
 }
@@ -131,19 +134,17 @@ TEST(PathTracer, SameSeedSameImageOnAnyThreadCount) {
   EXPECT_NE(a.image.pixels(), d.image.pixels());
 }
 
-// The Cornell box, small: mean squared error against a high-spp reference (another
-// seed) must fall like 1/spp. Over 4..256 spp the fitted log-log slope must be -1
-// within 0.15; the MSE estimates average ~1700 pixel-channels, so their own
-// relative scatter (~5%) moves the slope by far less than that.
-TEST(PathTracer, ErrorFallsLikeOneOverSpp) {
+// Mean squared error of the small Cornell box against a reference of another seed,
+// fitted as a log-log slope over `spps`.
+double mse_slope(bool stratify, std::initializer_list<int> spps, int ref_spp) {
   auto scene = load_scene(std::string(LOOM_SOURCE_DIR) + "/assets/scenes/cornell_box.json");
-  ASSERT_TRUE(scene.is_ok()) << scene.message();
+  EXPECT_TRUE(scene.is_ok()) << scene.message();
   scene->camera.width = 24;
   scene->camera.height = 24;
-  const Rendered ref = render(*scene, 8192, 1000);
+  const Rendered ref = render(*scene, ref_spp, 1000, 0, stratify);
   std::vector<double> xs, ys;
-  for (int spp : {4, 16, 64, 256}) {
-    const Rendered test = render(*scene, spp, 77);
+  for (int spp : spps) {
+    const Rendered test = render(*scene, spp, 77, 0, stratify);
     double mse = 0;
     for (size_t i = 0; i < ref.image.pixels().size(); ++i)
       for (int c = 0; c < 3; ++c) {
@@ -164,8 +165,21 @@ TEST(PathTracer, ErrorFallsLikeOneOverSpp) {
     sxy += (xs[i] - mx) * (ys[i] - my);
     sxx += (xs[i] - mx) * (xs[i] - mx);
   }
-  const double slope = sxy / sxx;
-  EXPECT_NEAR(slope, -1.0, 0.15);
+  std::printf("MSE log-log slope (%s): %.3f\n", stratify ? "stratified" : "independent", sxy / sxx);
+  return sxy / sxx;
+}
+
+// With independent samples the expected MSE is sigma^2/spp + sigma^2/ref_spp: over
+// 4..256 spp against 16384 the fitted slope is -0.99. The MSE estimates average
+// 1728 pixel-channels, so their scatter (~5-10% with the box's heavy tails) moves
+// the slope by a few hundredths; 0.1 is a 3-sigma-or-more allowance.
+TEST(PathTracer, ErrorFallsLikeOneOverSpp) {
+  EXPECT_NEAR(mse_slope(false, {4, 16, 64, 256}, 16384), -1.0, 0.1);
+}
+
+// Stratified pixel positions converge at least as fast (edges converge faster).
+TEST(PathTracer, StratifiedErrorFallsAtLeastAsFast) {
+  EXPECT_LT(mse_slope(true, {4, 16, 64, 256}, 16384), -0.9);
 }
 
 TEST(RenderScene, TexturedQuadsAreRefusedClearly) {
