@@ -1,7 +1,5 @@
 #include "common/progress.h"
 
-#include <unistd.h>
-
 #include <algorithm>
 #include <cstdio>
 
@@ -14,7 +12,7 @@ constexpr int kBarWidth = 30;
 }  // namespace
 
 Progress::Progress(std::string label, uint64_t total)
-    : Progress(std::move(label), total, ::isatty(STDERR_FILENO) == 1) {}
+    : Progress(std::move(label), total, stderr_is_terminal()) {}
 
 Progress::Progress(std::string label, uint64_t total, bool enabled)
     : label_(std::move(label)), total_(total), enabled_(enabled) {}
