@@ -68,11 +68,11 @@ namespace loom {
 inline constexpr uint32_t kPackFormatVersion = 1;
 inline constexpr uint32_t kPackOldestFormatVersion = 1;
 
-inline constexpr uint64_t kPackAlignment = 64;      // every blob offset, and the header's
+inline constexpr uint64_t kPackAlignment = 64;  // every blob offset, and the header's
 inline constexpr uint64_t kPackPreambleSize = 64;
-inline constexpr int kPackMaxLevels = 12;           // levels in [1, kPackMaxLevels]
-inline constexpr int kPackChannels = 3;             // RGB
-inline constexpr int kPackMaterialFloats = 6;       // RGB reflectance, RGB transmittance
+inline constexpr int kPackMaxLevels = 12;      // levels in [1, kPackMaxLevels]
+inline constexpr int kPackChannels = 3;        // RGB
+inline constexpr int kPackMaterialFloats = 6;  // RGB reflectance, RGB transmittance
 inline constexpr std::string_view kPackFileIdentifier = "LMPK";
 inline constexpr std::string_view kPackFileExtension = ".btfpack";
 
@@ -332,7 +332,8 @@ class PackReader {
   uint64_t file_size() const;
   const PackOpenOptions& options() const;
 
-  // Every blob entry, in file order.
+  // Every blob entry, in the order the header lists them (file order in packs
+  // that PackWriter wrote).
   const std::vector<PackBlobInfo>& blobs() const;
   // The entry of (kind, level), or nullptr when the pack has none (a level out
   // of range or a kind out of range).

@@ -44,27 +44,25 @@ std::string describe(const PackReader& pack) {
   line("pack", pack.path().string());
   line("format version", fmt::format("{} ({}, {} bytes)", pack.format_version(),
                                      human_bytes(pack.file_size()), pack.file_size()));
-  line("bins", fmt::format("N = {}: {} per hemisphere, {} per sphere", h.bins_per_axis, bins,
-                           2 * bins));
+  line("bins",
+       fmt::format("N = {}: {} per hemisphere, {} per sphere", h.bins_per_axis, bins, 2 * bins));
   std::string cells;
-  for (int l = 0; l < h.levels; ++l)
-    cells += fmt::format("{}{}x{}", l ? ", " : "", 1 << l, 1 << l);
+  for (int l = 0; l < h.levels; ++l) cells += fmt::format("{}{}x{}", l ? ", " : "", 1 << l, 1 << l);
   line("levels", fmt::format("{} (cells per level: {})", h.levels, cells));
   line("tile z", fmt::format("[{}, {}]", h.z_min, h.z_max));
   line("micro-geometry",
        h.micro_patch_count == 0
            ? std::string("none")
            : fmt::format("{} micro-patches, {} vertices, {} triangles, {} materials",
-                         h.micro_patch_count, h.vertex_count, h.triangle_count,
-                         h.material_count));
+                         h.micro_patch_count, h.vertex_count, h.triangle_count, h.material_count));
   out += "tables\n";
   for (const auto& [kind, bytes] : bytes_by_kind(pack))
     out += fmt::format("  {:<20}{:>12}  ({} bytes)\n", blob_kind_name(kind), human_bytes(bytes),
                        bytes);
   out += "blobs\n";
   for (const PackBlobInfo& b : pack.blobs())
-    out += fmt::format("  {:<22}{:<4} [{}]  {} bytes at {}\n", b.name, dtype_name(b.dtype),
-                       fmt::join(b.shape, ", "), b.size, b.offset);
+    out += fmt::format("  {:<22}{:<4} {:<22} {:>12} bytes at {}\n", b.name, dtype_name(b.dtype),
+                       fmt::format("[{}]", fmt::join(b.shape, ", ")), b.size, b.offset);
 
   const nlohmann::json metadata = parsed_metadata(h);
   if (metadata.is_discarded()) {
@@ -74,7 +72,7 @@ std::string describe(const PackReader& pack) {
     if (summary.is_object() && !summary.empty()) {
       out += "error summary\n";
       for (const auto& [key, value] : summary.items())
-        out += fmt::format("  {:<20}{}\n", key, value.dump());
+        out += fmt::format("  {}: {}\n", key, value.dump());
     } else {
       line("error summary", summary.dump());
     }

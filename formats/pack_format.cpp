@@ -7,9 +7,9 @@ namespace loom {
 namespace {
 
 constexpr std::array<std::string_view, kBlobKindCount> kKindNames = {
-    "brdf_front",         "brdf_back",          "btdf_front",  "btdf_back",
-    "transparency_front", "transparency_back",  "shadow_maps", "interreflection",
-    "vertices",           "triangles",          "triangle_materials", "materials",
+    "brdf_front",         "brdf_back",         "btdf_front",         "btdf_back",
+    "transparency_front", "transparency_back", "shadow_maps",        "interreflection",
+    "vertices",           "triangles",         "triangle_materials", "materials",
 };
 
 constexpr std::array<std::string_view, kDTypeCount> kDTypeNames = {"f32", "u32", "u16", "u8",
@@ -73,8 +73,7 @@ BlobKind btdf_kind(Side incident_side) {
   return incident_side == Side::kFront ? BlobKind::kBtdfFront : BlobKind::kBtdfBack;
 }
 BlobKind transparency_kind(Side incident_side) {
-  return incident_side == Side::kFront ? BlobKind::kTransparencyFront
-                                       : BlobKind::kTransparencyBack;
+  return incident_side == Side::kFront ? BlobKind::kTransparencyFront : BlobKind::kTransparencyBack;
 }
 
 Status validate_header(const PackHeader& h) {

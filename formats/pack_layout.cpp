@@ -82,9 +82,8 @@ std::vector<std::byte> encode_header(const PackLayout& layout) {
     const auto name = fbb.CreateString(b.name);
     const auto shape = fbb.CreateVector(b.shape);
     blobs.push_back(fb::CreateBlob(fbb, name, static_cast<fb::BlobKind>(b.kind),
-                                   static_cast<uint8_t>(b.level),
-                                   static_cast<fb::DType>(b.dtype), shape, b.offset, b.size,
-                                   b.checksum));
+                                   static_cast<uint8_t>(b.level), static_cast<fb::DType>(b.dtype),
+                                   shape, b.offset, b.size, b.checksum));
   }
   const auto blob_vector = fbb.CreateVector(blobs);
   const auto metadata = fbb.CreateString(layout.header.metadata_json);

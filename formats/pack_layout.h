@@ -25,12 +25,12 @@ inline constexpr std::array<char, 8> kMagic = {'L', 'O', 'O', 'M', 'P', 'A', 'C'
 // Byte offsets of the preamble's fields.
 inline constexpr size_t kMagicAt = 0;
 inline constexpr size_t kVersionAt = 8;
-inline constexpr size_t kReserved0At = 12;       // u32, zero
+inline constexpr size_t kReserved0At = 12;  // u32, zero
 inline constexpr size_t kHeaderOffsetAt = 16;
 inline constexpr size_t kHeaderSizeAt = 24;
 inline constexpr size_t kFileSizeAt = 32;
 inline constexpr size_t kHeaderChecksumAt = 40;
-inline constexpr size_t kReservedTailAt = 48;    // 16 bytes, zero
+inline constexpr size_t kReservedTailAt = 48;  // 16 bytes, zero
 
 // Largest header the reader accepts (FlatBuffers' own limit is 2 GiB).
 inline constexpr uint64_t kMaxHeaderSize = uint64_t{64} << 20;
@@ -55,11 +55,11 @@ uint64_t header_checksum(std::span<const std::byte, kPackPreambleSize> preamble,
 
 // Everything the preamble and header record, unvalidated.
 struct PackLayout {
-  Preamble preamble;                       // header_size and checksum are recomputed
+  Preamble preamble;                                    // header_size and checksum are recomputed
   uint32_t header_format_version = kPackFormatVersion;  // the Pack table's own copy
   std::array<char, 4> identifier = {'L', 'M', 'P', 'K'};
   PackHeader header;
-  std::vector<PackBlobInfo> blobs;         // in file order
+  std::vector<PackBlobInfo> blobs;  // in file order
 };
 
 // The FlatBuffers header for `layout` (identifier included). Every field is

@@ -34,8 +34,7 @@ constexpr int kSlotCount = kBlobKindCount * kPackMaxLevels;
 // Untrusted text from the file, safe for a one-line message.
 std::string printable(std::string_view text, size_t max_chars = 48) {
   std::string out;
-  for (const char c : text.substr(0, max_chars))
-    out += (c >= 0x20 && c < 0x7f) ? c : '?';
+  for (const char c : text.substr(0, max_chars)) out += (c >= 0x20 && c < 0x7f) ? c : '?';
   if (text.size() > max_chars) out += "...";
   return out;
 }
@@ -50,7 +49,8 @@ std::string shape_string(std::span<const uint64_t> shape) {
 }
 
 bool all_zero(std::span<const std::byte> bytes, uint64_t* first_nonzero) {
-  const auto it = std::find_if(bytes.begin(), bytes.end(), [](std::byte b) { return b != std::byte{0}; });
+  const auto it =
+      std::find_if(bytes.begin(), bytes.end(), [](std::byte b) { return b != std::byte{0}; });
   if (it == bytes.end()) return true;
   *first_nonzero = static_cast<uint64_t>(it - bytes.begin());
   return false;
@@ -113,15 +113,14 @@ Status PackReader::Impl::check_structure() {
 
   // Header bounds and checksum.
   const bool truncated = pre.file_size > size;
-  const std::string truncated_message =
-      fmt::format("truncated: the file has {} bytes of the {} the pack declares", size,
-                  pre.file_size);
+  const std::string truncated_message = fmt::format(
+      "truncated: the file has {} bytes of the {} the pack declares", size, pre.file_size);
   if (pre.header_offset < kPackPreambleSize || pre.header_offset % kPackAlignment != 0)
     return fail(fmt::format("header offset {} is not a multiple of {} past the preamble",
                             pre.header_offset, kPackAlignment));
   if (pre.header_size < 8 || pre.header_size > pd::kMaxHeaderSize)
-    return fail(fmt::format("header size {} is out of range [8, {}]", pre.header_size,
-                            pd::kMaxHeaderSize));
+    return fail(
+        fmt::format("header size {} is out of range [8, {}]", pre.header_size, pd::kMaxHeaderSize));
   const auto header_end = pd::checked_add(pre.header_offset, pre.header_size);
   if (!header_end || *header_end > size)
     return fail(truncated ? truncated_message
@@ -200,8 +199,8 @@ Status PackReader::Impl::check_structure() {
       return fail(fmt::format("blob #{} ({}) has level {} but the header has {} levels", i,
                               blob_kind_name(kind), level, header.levels));
     if (!is_per_level(kind) && level != 0)
-      return fail(fmt::format("blob #{} ({}) has level {}; only per-level tables have levels",
-                              i, blob_kind_name(kind), level));
+      return fail(fmt::format("blob #{} ({}) has level {}; only per-level tables have levels", i,
+                              blob_kind_name(kind), level));
     PackBlobInfo b;
     b.kind = kind;
     b.level = level;
@@ -218,16 +217,22 @@ Status PackReader::Impl::check_structure() {
       return fail(fmt::format("blob {} has dtype {} but {} blobs hold {}", b.name,
                               dtype_name(b.dtype), blob_kind_name(kind),
                               dtype_name(blob_dtype(kind))));
-    if (e->shape()) b.shape.assign(e->shape()->begin(), e->shape()->end());
+    if (const auto* shape = e->shape()) {
+      // The Verifier checks a vector's 4-byte length, not its 8-byte elements.
+      if (reinterpret_cast<uintptr_t>(shape->Data()) % alignof(uint64_t) != 0)
+        return fail(
+            fmt::format("blob {} has a misaligned shape vector: the header is corrupt", b.name));
+      b.shape.assign(shape->begin(), shape->end());
+    }
     b.offset = e->offset();
     b.size = e->size();
     b.checksum = e->checksum();
     const auto shape_bytes = pd::byte_size(b.shape, b.dtype);
     if (!shape_bytes || *shape_bytes != b.size)
-      return fail(fmt::format("blob {} is {} bytes but its shape {} of {} needs {}", b.name,
-                              b.size, shape_string(b.shape), dtype_name(b.dtype),
-                              shape_bytes ? fmt::format("{}", *shape_bytes)
-                                          : std::string("more than 2^64")));
+      return fail(fmt::format(
+          "blob {} is {} bytes but its shape {} of {} needs {}", b.name, b.size,
+          shape_string(b.shape), dtype_name(b.dtype),
+          shape_bytes ? fmt::format("{}", *shape_bytes) : std::string("more than 2^64")));
     const std::vector<uint64_t> expected = expected_blob_shape(header, kind, level);
     if (b.shape != expected)
       return fail(fmt::format("blob {} has shape {} but the header calls for {}", b.name,
@@ -237,22 +242,24 @@ Status PackReader::Impl::check_structure() {
                               kPackAlignment));
     const auto end = pd::checked_add(b.offset, b.size);
     if (!end)
-      return fail(fmt::format("blob {} offset {} plus size {} overflows", b.name, b.offset,
-                              b.size));
+      return fail(
+          fmt::format("blob {} offset {} plus size {} overflows", b.name, b.offset, b.size));
     if (b.offset < *header_end)
       return fail(fmt::format("blob {} (bytes [{}, {})) overlaps the header (bytes [{}, {}))",
                               b.name, b.offset, *end, pre.header_offset, *header_end));
     if (*end > size)
-      return fail(fmt::format("blob {} (bytes [{}, {})) extends beyond the end of the file ({} "
-                              "bytes)",
-                              b.name, b.offset, *end, size));
+      return fail(
+          fmt::format("blob {} (bytes [{}, {})) extends beyond the end of the file ({} "
+                      "bytes)",
+                      b.name, b.offset, *end, size));
     slot_of = static_cast<int>(blobs.size());
     blobs.push_back(std::move(b));
   }
 
   // The blobs together: complete, disjoint, zero gaps, nothing after the last.
   for (const auto& [kind, level] : pd::expected_blobs(header))
-    if (index_of(kind, level) < 0) return fail(fmt::format("blob {} is missing", blob_name(kind, level)));
+    if (index_of(kind, level) < 0)
+      return fail(fmt::format("blob {} is missing", blob_name(kind, level)));
   std::vector<size_t> order(blobs.size());
   std::iota(order.begin(), order.end(), size_t{0});
   std::sort(order.begin(), order.end(), [&](size_t a, size_t b) {
@@ -264,8 +271,8 @@ Status PackReader::Impl::check_structure() {
     const PackBlobInfo& prev = blobs[order[k - 1]];
     const PackBlobInfo& b = blobs[order[k]];
     if (b.offset < prev.offset + prev.size)
-      return fail(fmt::format("blob {} (bytes [{}, {})) overlaps blob {} (bytes [{}, {}))",
-                              b.name, b.offset, b.offset + b.size, prev.name, prev.offset,
+      return fail(fmt::format("blob {} (bytes [{}, {})) overlaps blob {} (bytes [{}, {}))", b.name,
+                              b.offset, b.offset + b.size, prev.name, prev.offset,
                               prev.offset + prev.size));
   }
   uint64_t covered_end = *header_end;
@@ -287,9 +294,10 @@ Status PackReader::Impl::check_blob(size_t i) const {
   const std::span<const std::byte> bytes = blob_bytes(i);
   const uint64_t actual = pd::checksum(bytes);
   if (actual != b.checksum)
-    return fail(fmt::format("blob {} checksum mismatch (stored {:016x}, computed {:016x}): the "
-                            "blob is corrupt",
-                            b.name, b.checksum, actual));
+    return fail(
+        fmt::format("blob {} checksum mismatch (stored {:016x}, computed {:016x}): the "
+                    "blob is corrupt",
+                    b.name, b.checksum, actual));
   if (Status s = pd::check_contents(header, b.kind, bytes); !s)
     return fail(fmt::format("blob {}: {}", b.name, s.message()));
   return Status::ok();

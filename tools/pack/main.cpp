@@ -56,20 +56,27 @@ loom::Status run_verify(const VerifyOptions& options) {
 int main(int argc, char** argv) {
   CLI::App app{"loom-pack: inspect and check Loom BTF packs (.btfpack)."};
   app.require_subcommand(1);
+  app.footer(
+      "Examples:\n"
+      "  loom-pack info wicker.btfpack          summary of a pack\n"
+      "  loom-pack info wicker.btfpack --json   the same, as JSON\n"
+      "  loom-pack verify wicker.btfpack        exit 0 only if every byte checks out");
   std::function<loom::Status()> run;
 
   InfoOptions info;
   CLI::App* info_cmd = app.add_subcommand(
-      "info", "Print what a pack holds: bins, levels, micro-geometry, the size of every table "
-              "and the bake's error summary. Runs the structural checks, not the checksums.");
+      "info",
+      "Print what a pack holds: bins, levels, micro-geometry, the size of every table "
+      "and the bake's error summary. Runs the structural checks, not the checksums.");
   info_cmd->add_option("pack", info.pack, "The .btfpack file")->required();
   info_cmd->add_flag("--json", info.json, "Print the description as JSON");
   info_cmd->callback([&] { run = [&] { return run_info(info); }; });
 
   VerifyOptions verify;
   CLI::App* verify_cmd = app.add_subcommand(
-      "verify", "Check a pack completely: structure and every blob's checksum. Exits 0 when "
-                "the pack is valid, otherwise prints what is wrong and exits 1.");
+      "verify",
+      "Check a pack completely: structure and every blob's checksum. Exits 0 when "
+      "the pack is valid, otherwise prints what is wrong and exits 1.");
   verify_cmd->add_option("pack", verify.pack, "The .btfpack file")->required();
   verify_cmd->callback([&] { run = [&] { return run_verify(verify); }; });
 

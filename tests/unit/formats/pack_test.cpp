@@ -35,8 +35,8 @@ class TempFolder {
  public:
   TempFolder() {
     const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    std::string name = fmt::format("loom_pack_test_{}_{}_{}", ::getpid(), info->test_suite_name(),
-                                   info->name());
+    std::string name =
+        fmt::format("loom_pack_test_{}_{}_{}", ::getpid(), info->test_suite_name(), info->name());
     std::replace(name.begin(), name.end(), '/', '_');
     path_ = fs::path(::testing::TempDir()) / name;
     fs::remove_all(path_);
@@ -68,13 +68,15 @@ std::string read_text(const fs::path& path) {
 
 void write_bytes(const fs::path& path, std::span<const std::byte> bytes) {
   std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  out.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
+  out.write(reinterpret_cast<const char*>(bytes.data()),
+            static_cast<std::streamsize>(bytes.size()));
   ASSERT_TRUE(out.good()) << path;
 }
 
 std::vector<std::string> folder_entries(const fs::path& folder) {
   std::vector<std::string> names;
-  for (const auto& e : fs::directory_iterator(folder)) names.push_back(e.path().filename().string());
+  for (const auto& e : fs::directory_iterator(folder))
+    names.push_back(e.path().filename().string());
   std::sort(names.begin(), names.end());
   return names;
 }
@@ -97,10 +99,11 @@ struct SamplePack {
     PackWriter writer(header);
     for (const auto& [key, values] : floats)
       LOOM_RETURN_IF_ERROR(writer.add(key.first, key.second, std::span<const float>(values)));
-    LOOM_RETURN_IF_ERROR(writer.add(BlobKind::kShadowMaps, 0, std::span<const uint64_t>(shadow_words)));
+    LOOM_RETURN_IF_ERROR(
+        writer.add(BlobKind::kShadowMaps, 0, std::span<const uint64_t>(shadow_words)));
     LOOM_RETURN_IF_ERROR(writer.add(BlobKind::kTriangles, 0, std::span<const uint32_t>(triangles)));
-    LOOM_RETURN_IF_ERROR(writer.add(BlobKind::kTriangleMaterials, 0,
-                                    std::span<const uint32_t>(triangle_materials)));
+    LOOM_RETURN_IF_ERROR(
+        writer.add(BlobKind::kTriangleMaterials, 0, std::span<const uint32_t>(triangle_materials)));
     return writer.write(path);
   }
 };
@@ -196,8 +199,10 @@ Bytes forge(const GoodPack& good, const pd::PackLayout& layout) {
   EXPECT_LE(prefix.size(), good.blobs_start) << "forged header does not fit";
   Bytes out = good.bytes;
   std::fill(out.begin(), out.begin() + static_cast<ptrdiff_t>(good.blobs_start), std::byte{0});
-  std::copy(prefix.begin(), prefix.begin() + static_cast<ptrdiff_t>(std::min<uint64_t>(prefix.size(), good.blobs_start)),
-            out.begin());
+  std::copy(
+      prefix.begin(),
+      prefix.begin() + static_cast<ptrdiff_t>(std::min<uint64_t>(prefix.size(), good.blobs_start)),
+      out.begin());
   return out;
 }
 
@@ -257,7 +262,8 @@ TEST_P(PackRoundTrip, EveryBlobReadsBackEqual) {
       }
       case BlobKind::kTriangles:
       case BlobKind::kTriangleMaterials: {
-        const auto& want = kind == BlobKind::kTriangles ? sample.triangles : sample.triangle_materials;
+        const auto& want =
+            kind == BlobKind::kTriangles ? sample.triangles : sample.triangle_materials;
         auto got = pack->u32s(kind);
         ASSERT_TRUE(got) << got.message();
         EXPECT_TRUE(std::equal(got->begin(), got->end(), want.begin(), want.end()));
@@ -269,8 +275,10 @@ TEST_P(PackRoundTrip, EveryBlobReadsBackEqual) {
         ASSERT_TRUE(got) << got.message();
         ASSERT_EQ(got->size(), want.size()) << blob_name(kind, level);
         // Bit-exact: the pack stores the floats as they are.
-        EXPECT_EQ(std::memcmp(got->data(), want.data(), want.size() * sizeof(float)), 0)
-            << blob_name(kind, level);
+        if (!want.empty()) {
+          EXPECT_EQ(std::memcmp(got->data(), want.data(), want.size() * sizeof(float)), 0)
+              << blob_name(kind, level);
+        }
         auto raw = pack->bytes(kind, level);
         ASSERT_TRUE(raw);
         EXPECT_EQ(raw->size(), want.size() * sizeof(float));
@@ -294,11 +302,13 @@ TEST_P(PackRoundTrip, EveryBlobReadsBackEqual) {
       const auto& tr_want = sample.floats.at({transparency_kind(side), level});
       const int u = cells - 1, v = cells / 2, in = bins - 1, out = bins / 2;
       for (int ch = 0; ch < kPackChannels; ++ch) {
-        const size_t at = ((((static_cast<size_t>(v) * cells + u) * bins + in) * bins) + out) * 3 + ch;
+        const size_t at =
+            ((((static_cast<size_t>(v) * cells + u) * bins + in) * bins) + out) * 3 + ch;
         EXPECT_EQ((*brdf)(u, v, in, out, ch), brdf_want[at]);
         EXPECT_EQ((*btdf)(u, v, in, out, ch), btdf_want[at]);
       }
-      EXPECT_EQ((*transparency)(u, v, in), tr_want[(static_cast<size_t>(v) * cells + u) * bins + in]);
+      EXPECT_EQ((*transparency)(u, v, in),
+                tr_want[(static_cast<size_t>(v) * cells + u) * bins + in]);
     }
   }
   auto shadows = pack->shadow_maps();
@@ -327,7 +337,7 @@ TEST_P(PackRoundTrip, EveryBlobReadsBackEqual) {
 
 INSTANTIATE_TEST_SUITE_P(Shapes, PackRoundTrip,
                          ::testing::Values(RoundTripCase{1, 1, 1}, RoundTripCase{2, 3, 5},
-                                           RoundTripCase{6, 2, 3},  // 72 sphere bins: 2 words
+                                           RoundTripCase{6, 2, 3},   // 72 sphere bins: 2 words
                                            RoundTripCase{3, 1, 0}),  // no micro-geometry
                          [](const auto& test) {
                            return fmt::format("N{}_L{}_P{}", test.param.n, test.param.levels,
@@ -352,9 +362,9 @@ TEST(PackFormat, ExpectedShapesFollowTheHeader) {
   EXPECT_EQ(expected_blob_shape(h, BlobKind::kTriangles), (V{30, 3}));
   EXPECT_EQ(expected_blob_shape(h, BlobKind::kTriangleMaterials), (V{30}));
   EXPECT_EQ(expected_blob_shape(h, BlobKind::kMaterials), (V{4, 6}));
-  EXPECT_EQ(shadow_words_per_patch(4), 1u);   // 32 bins
-  EXPECT_EQ(shadow_words_per_patch(5), 1u);   // 50
-  EXPECT_EQ(shadow_words_per_patch(6), 2u);   // 72
+  EXPECT_EQ(shadow_words_per_patch(4), 1u);  // 32 bins
+  EXPECT_EQ(shadow_words_per_patch(5), 1u);  // 50
+  EXPECT_EQ(shadow_words_per_patch(6), 2u);  // 72
   EXPECT_EQ(shadow_words_per_patch(64), 128u);
   for (int k = 0; k < kBlobKindCount; ++k) {
     const auto kind = static_cast<BlobKind>(k);
@@ -391,6 +401,15 @@ TEST(PackWriter, LeavesNoTemporaryFileAndReplacesAtomically) {
   EXPECT_EQ(read_bytes(path), first_bytes);
   EXPECT_EQ(folder_entries(folder.path()), std::vector<std::string>{"pack.btfpack"});
 
+  // A failure after the temporary file was written (the final name is a
+  // non-empty folder, so the rename fails): the temporary file is removed.
+  const fs::path occupied = folder / "occupied.btfpack";
+  fs::create_directories(occupied / "inside");
+  EXPECT_TRUE(fails_with(first.write(occupied), occupied, "cannot move the finished file"));
+  EXPECT_EQ(folder_entries(folder.path()),
+            (std::vector<std::string>{"occupied.btfpack", "pack.btfpack"}));
+  EXPECT_EQ(read_bytes(path), first_bytes);
+
   // A folder that does not exist.
   const fs::path nowhere = folder / "no/such/folder/pack.btfpack";
   EXPECT_TRUE(fails_with(first.write(nowhere), nowhere, "does not exist"));
@@ -418,7 +437,10 @@ TEST(PackWriter, RejectsIncompleteOrInconsistentPacks) {
       {"metadata", [](SamplePack& s) { s.header.metadata_json = "{not json"; }, "metadata"},
       {"fewer levels", [](SamplePack& s) { s.header.levels = 1; }, "only 1 levels"},
       {"more levels", [](SamplePack& s) { s.header.levels = 3; }, "brdf_front/2 was not added"},
-      {"wrong count", [](SamplePack& s) { s.floats.at({BlobKind::kVertices, 0}).pop_back(); },
+      {"wrong count",
+       [](SamplePack& s) {
+         s.floats.at({BlobKind::kVertices, 0}).pop_back();
+       },
        "blob vertices has 14 elements but the header calls for 15"},
       {"vertex index", [](SamplePack& s) { s.triangles[4] = 5; },
        "triangle 1 refers to vertex 5 but there are only 5"},
@@ -468,8 +490,8 @@ TEST(PackReader, RejectsTruncationAtEveryByte) {
       write_bytes(path, std::span(good.bytes).first(n));
       const auto pack = PackReader::open(path);
       if (!fails_with(pack.status(), path, "") && ++failures <= 5)
-        ADD_FAILURE() << "truncation to " << n << " of " << good.bytes.size() << " bytes: "
-                      << (pack ? "opened" : pack.message());
+        ADD_FAILURE() << "truncation to " << n << " of " << good.bytes.size()
+                      << " bytes: " << (pack ? "opened" : pack.message());
     }
     EXPECT_EQ(failures, 0);
     // The messages say what happened.
@@ -502,13 +524,14 @@ TEST(PackReader, DetectsAFlippedByteAnywhere) {
       ok = fails_with(pack.status(), path, "");
     } else {
       // Structure intact; verify and the first use of the blob both object.
-      ok = pack && fails_with(pack->verify(), path, "blob " + owner[at]->name + " checksum mismatch") &&
+      ok = pack &&
+           fails_with(pack->verify(), path, "blob " + owner[at]->name + " checksum mismatch") &&
            fails_with(pack->bytes(owner[at]->kind, owner[at]->level).status(), path,
                       "checksum mismatch");
     }
     if (!ok && ++failures <= 5)
-      ADD_FAILURE() << "flipped byte " << at << " not detected as expected: "
-                    << (pack ? "opened" : pack.message());
+      ADD_FAILURE() << "flipped byte " << at
+                    << " not detected as expected: " << (pack ? "opened" : pack.message());
   }
   EXPECT_EQ(failures, 0) << "of " << good.bytes.size() << " bytes";
 }
@@ -587,15 +610,20 @@ TEST(PackReader, RejectsForgedHeaders) {
        "format version 0 is older than this build of Loom reads (versions 1 to 1)"},
       {"header version", [](pd::PackLayout& l) { l.header_format_version = 7; },
        "header's format version 7 disagrees with the preamble's 1"},
-      {"identifier", [](pd::PackLayout& l) { l.identifier = {'L', 'M', 'P', 'X'}; },
+      {"identifier",
+       [](pd::PackLayout& l) {
+         l.identifier = {'L', 'M', 'P', 'X'};
+       },
        "wrong file identifier 'LMPX' (expected 'LMPK')"},
       {"magic", [](pd::PackLayout& l) { l.preamble.magic[0] = 'X'; }, "wrong magic bytes"},
       {"reserved", [](pd::PackLayout& l) { l.preamble.reserved_tail[5] = 1; }, "reserved"},
       {"declared size", [](pd::PackLayout& l) { l.preamble.file_size += 64; }, "truncated"},
       {"declared size small", [](pd::PackLayout& l) { l.preamble.file_size -= 1; },
        "1 unexpected bytes after the pack's declared end"},
-      {"bins 0", [](pd::PackLayout& l) { l.header.bins_per_axis = 0; }, "bins_per_axis 0 is outside"},
-      {"bins 65", [](pd::PackLayout& l) { l.header.bins_per_axis = 65; }, "bins_per_axis 65 is outside"},
+      {"bins 0", [](pd::PackLayout& l) { l.header.bins_per_axis = 0; },
+       "bins_per_axis 0 is outside"},
+      {"bins 65", [](pd::PackLayout& l) { l.header.bins_per_axis = 65; },
+       "bins_per_axis 65 is outside"},
       {"levels 0", [](pd::PackLayout& l) { l.header.levels = 0; }, "levels 0 is outside"},
       {"levels 13", [](pd::PackLayout& l) { l.header.levels = 13; }, "levels 13 is outside"},
       {"z nan", [](pd::PackLayout& l) { l.header.z_max = std::nanf(""); }, "z range"},
@@ -608,41 +636,52 @@ TEST(PackReader, RejectsForgedHeaders) {
        "bytes of tables but only"},
       {"fewer patches", [](pd::PackLayout& l) { l.header.micro_patch_count = 2; },
        "blob shadow_maps has shape [3, 1] but the header calls for [2, 1]"},
-      {"fewer bins",
-       [](pd::PackLayout& l) { l.header.bins_per_axis = 1; },
+      {"fewer bins", [](pd::PackLayout& l) { l.header.bins_per_axis = 1; },
        "blob brdf_front/0 has shape [1, 1, 4, 4, 3] but the header calls for [1, 1, 1, 1, 3]"},
       {"swapped shape",
        [=](pd::PackLayout& l) { std::swap(l.blobs[brdf1].shape[0], l.blobs[brdf1].shape[4]); },
        "blob brdf_front/1 has shape [3, 2, 4, 4, 2] but the header calls for [2, 2, 4, 4, 3]"},
       {"size vs shape", [=](pd::PackLayout& l) { l.blobs[vertices].size += 4; },
        "blob vertices is 64 bytes but its shape [5, 3] of f32 needs 60"},
-      {"shape overflow", [=](pd::PackLayout& l) { l.blobs[vertices].shape = {uint64_t{1} << 40, uint64_t{1} << 40}; },
+      {"shape overflow",
+       [=](pd::PackLayout& l) {
+         l.blobs[vertices].shape = {uint64_t{1} << 40, uint64_t{1} << 40};
+       },
        "needs more than 2^64"},
       {"dtype", [=](pd::PackLayout& l) { l.blobs[vertices].dtype = DType::kU32; },
        "blob vertices has dtype u32 but vertices blobs hold f32"},
       {"unknown dtype", [=](pd::PackLayout& l) { l.blobs[vertices].dtype = static_cast<DType>(9); },
        "unknown dtype 9"},
-      {"unknown kind", [=](pd::PackLayout& l) { l.blobs[vertices].kind = static_cast<BlobKind>(99); },
+      {"unknown kind",
+       [=](pd::PackLayout& l) { l.blobs[vertices].kind = static_cast<BlobKind>(99); },
        "has unknown kind 99"},
-      {"level", [=](pd::PackLayout& l) { l.blobs[brdf1].level = 2; }, "has level 2 but the header has 2 levels"},
-      {"level of a single blob", [=](pd::PackLayout& l) { l.blobs[vertices].level = 1; }, "has level 1"},
+      {"level", [=](pd::PackLayout& l) { l.blobs[brdf1].level = 2; },
+       "has level 2 but the header has 2 levels"},
+      {"level of a single blob", [=](pd::PackLayout& l) { l.blobs[vertices].level = 1; },
+       "has level 1"},
       {"name", [=](pd::PackLayout& l) { l.blobs[vertices].name = "vertice\n"; },  // same length
        "is named 'vertice?'"},
-      {"duplicate", [=](pd::PackLayout& l) { l.blobs[brdf1] = l.blobs[brdf0]; }, "blob brdf_front/0 appears twice"},
-      {"missing", [=](pd::PackLayout& l) { l.blobs.erase(l.blobs.begin() + vertices); }, "blob vertices is missing"},
+      {"duplicate", [=](pd::PackLayout& l) { l.blobs[brdf1] = l.blobs[brdf0]; },
+       "blob brdf_front/0 appears twice"},
+      {"missing", [=](pd::PackLayout& l) { l.blobs.erase(l.blobs.begin() + vertices); },
+       "blob vertices is missing"},
       {"no blobs", [](pd::PackLayout& l) { l.blobs.clear(); }, "blob brdf_front/0 is missing"},
-      {"misaligned", [=](pd::PackLayout& l) { l.blobs[brdf1].offset += 8; }, "is not 64-byte aligned"},
+      {"misaligned", [=](pd::PackLayout& l) { l.blobs[brdf1].offset += 8; },
+       "is not 64-byte aligned"},
       {"overlap", [=](pd::PackLayout& l) { l.blobs[brdf1].offset = l.blobs[brdf0].offset; },
        "overlaps blob brdf_front/0"},
-      {"overlap the next", [=](pd::PackLayout& l) { l.blobs[brdf0].offset = l.blobs[brdf1].offset - 64; },
+      {"overlap the next",
+       [=](pd::PackLayout& l) { l.blobs[brdf0].offset = l.blobs[brdf1].offset - 64; },
        "blob brdf_front/1 (bytes [2304, 3072)) overlaps blob brdf_front/0 (bytes [2240, 2432))"},
       {"overlap the header", [=](pd::PackLayout& l) { l.blobs[brdf0].offset = kPackPreambleSize; },
        "overlaps the header"},
       {"overlap the preamble", [=](pd::PackLayout& l) { l.blobs[brdf0].offset = 0; },
        "overlaps the header"},
-      {"beyond the end", [=](pd::PackLayout& l) { l.blobs[last].offset = pd::align_up(l.preamble.file_size) + 64; },
+      {"beyond the end",
+       [=](pd::PackLayout& l) { l.blobs[last].offset = pd::align_up(l.preamble.file_size) + 64; },
        "extends beyond the end of the file"},
-      {"partly beyond", [=](pd::PackLayout& l) { l.blobs[vertices].offset = (l.preamble.file_size - 1) / 64 * 64; },
+      {"partly beyond",
+       [=](pd::PackLayout& l) { l.blobs[vertices].offset = (l.preamble.file_size - 1) / 64 * 64; },
        "extends beyond the end of the file"},
       {"offset overflow", [=](pd::PackLayout& l) { l.blobs[brdf1].offset = ~uint64_t{63}; },
        "overflows"},
@@ -704,11 +743,13 @@ TEST(PackReader, RejectsForgedHeaders) {
     write_bytes(path, bytes);
   };
   patch_u64(pd::kHeaderOffsetAt, uint64_t{1} << 40, false);
-  EXPECT_TRUE(fails_with(PackReader::open(path).status(), path, "extends beyond the end of the file"));
+  EXPECT_TRUE(
+      fails_with(PackReader::open(path).status(), path, "extends beyond the end of the file"));
   patch_u64(pd::kHeaderOffsetAt, ~uint64_t{63}, false);
   EXPECT_TRUE(fails_with(PackReader::open(path).status(), path, "header (offset"));
   patch_u64(pd::kHeaderOffsetAt, 65, false);
-  EXPECT_TRUE(fails_with(PackReader::open(path).status(), path, "header offset 65 is not a multiple"));
+  EXPECT_TRUE(
+      fails_with(PackReader::open(path).status(), path, "header offset 65 is not a multiple"));
   patch_u64(pd::kHeaderOffsetAt, 0, false);
   EXPECT_TRUE(fails_with(PackReader::open(path).status(), path, "header offset 0"));
   patch_u64(pd::kHeaderSizeAt, uint64_t{1} << 62, false);
@@ -728,7 +769,8 @@ TEST(PackReader, RejectsNonPacks) {
   TempFolder folder;
   const fs::path missing = folder / "missing.btfpack";
   EXPECT_TRUE(fails_with(PackReader::open(missing).status(), missing, "no such file"));
-  EXPECT_TRUE(fails_with(PackReader::open(folder.path()).status(), folder.path(), "not a regular file"));
+  EXPECT_TRUE(
+      fails_with(PackReader::open(folder.path()).status(), folder.path(), "not a regular file"));
   const fs::path empty = folder / "empty.btfpack";
   write_bytes(empty, {});
   EXPECT_TRUE(fails_with(PackReader::open(empty).status(), empty, "0 bytes"));
@@ -738,42 +780,94 @@ TEST(PackReader, RejectsNonPacks) {
   EXPECT_TRUE(fails_with(PackReader::open(text).status(), text, "wrong magic"));
 }
 
-// Random damage: mutate a few bytes (re-sealing the header checksum half the
-// time, so the FlatBuffers Verifier and the later checks see the damage) and
-// open. Any answer is fine but a crash or an out-of-bounds read (run under
-// LOOM_SANITIZE to see those); an opened pack must then verify or fail cleanly.
-TEST(PackReader, SurvivesRandomDamage) {
+// Random damage. Any answer is fine but a crash or an out-of-bounds read (run
+// under LOOM_SANITIZE to see those); an opened pack must verify or fail cleanly,
+// and every message names the file. LOOM_PACK_DAMAGE_ITERATIONS runs more.
+int damage_iterations() {
+  const char* env = std::getenv("LOOM_PACK_DAMAGE_ITERATIONS");
+  return env ? std::max(1, std::atoi(env)) : 3000;
+}
+
+void expect_clean_answer(const fs::path& path) {
+  auto pack = PackReader::open(path);
+  if (!pack) {
+    EXPECT_TRUE(fails_with(pack.status(), path, ""));
+    return;
+  }
+  if (const Status verified = pack->verify(); !verified) {
+    EXPECT_TRUE(fails_with(verified, path, ""));
+  }
+  (void)describe(*pack);
+}
+
+// A few random bytes changed (mostly in the header, re-sealing the header
+// checksum half the time so the Verifier and the later checks see the damage),
+// sometimes cut short.
+TEST(PackReader, SurvivesRandomBytes) {
   TempFolder folder;
   const GoodPack good = write_good(folder, make_sample(2, 2, 3));
   const fs::path path = folder / "damaged.btfpack";
   std::mt19937_64 rng(12345);
-  int opened = 0;
-  for (int iteration = 0; iteration < 3000; ++iteration) {
+  for (int iteration = 0; iteration < damage_iterations(); ++iteration) {
     Bytes bytes = good.bytes;
     const bool in_header = iteration % 4 != 0;
     const uint64_t span_end = in_header ? good.blobs_start : bytes.size();
     const int count = 1 + static_cast<int>(rng() % 6);
     for (int k = 0; k < count; ++k) {
-      const uint64_t at = in_header ? kPackPreambleSize + rng() % (span_end - kPackPreambleSize)
-                                    : rng() % span_end;
+      const uint64_t at =
+          in_header ? kPackPreambleSize + rng() % (span_end - kPackPreambleSize) : rng() % span_end;
       bytes[at] = static_cast<std::byte>(rng());
     }
     if (iteration % 7 == 0) bytes.resize(rng() % bytes.size());
     if (iteration % 2 == 0) pd::reseal(bytes);
     write_bytes(path, bytes);
-    auto pack = PackReader::open(path);
-    if (pack) {
-      ++opened;
-      const Status verified = pack->verify();
-      if (!verified) {
-        EXPECT_TRUE(fails_with(verified, path, ""));
-      }
-      (void)describe(*pack);
-    } else {
-      EXPECT_TRUE(fails_with(pack.status(), path, ""));
-    }
+    expect_clean_answer(path);
   }
-  RecordProperty("opened", opened);
+}
+
+// Sealed headers whose fields take random (often huge or boundary) values, so
+// the checks after the Verifier see every kind of nonsense.
+TEST(PackReader, SurvivesRandomHeaderValues) {
+  TempFolder folder;
+  const GoodPack good = write_good(folder, make_sample(2, 2, 3));
+  const fs::path path = folder / "forged.btfpack";
+  std::mt19937_64 rng(6789);
+  auto value = [&]() -> uint64_t {
+    switch (rng() % 6) {
+      case 0: return rng();
+      case 1: return rng() % 8;
+      case 2: return ~uint64_t{0} - rng() % 128;
+      case 3: return rng() % (good.bytes.size() + 256);
+      case 4: return (rng() % (good.bytes.size() / 64 + 4)) * 64;
+      default: return uint64_t{1} << (rng() % 64);
+    }
+  };
+  for (int iteration = 0; iteration < damage_iterations(); ++iteration) {
+    pd::PackLayout layout = good.layout;
+    const int count = 1 + static_cast<int>(rng() % 3);
+    for (int k = 0; k < count; ++k) {
+      PackBlobInfo& b = layout.blobs[rng() % layout.blobs.size()];
+      switch (rng() % 12) {
+        case 0: b.offset = value(); break;
+        case 1: b.size = value(); break;
+        case 2: b.shape[rng() % b.shape.size()] = value(); break;
+        case 3: b.kind = static_cast<BlobKind>(value() % 16); break;
+        case 4: b.dtype = static_cast<DType>(value() % 8); break;
+        case 5: b.level = static_cast<int>(value() % 16); break;
+        case 6: layout.header.micro_patch_count = value(); break;
+        case 7: layout.header.vertex_count = value(); break;
+        case 8: layout.header.bins_per_axis = static_cast<int>(value() % 80); break;
+        case 9: layout.header.levels = static_cast<int>(value() % 16); break;
+        case 10: layout.preamble.file_size = value(); break;
+        default: std::swap(b.offset, layout.blobs[rng() % layout.blobs.size()].offset); break;
+      }
+    }
+    Bytes bytes = forge(good, layout);
+    if (layout.preamble.file_size < (uint64_t{1} << 20) && rng() % 2)
+      bytes.resize(layout.preamble.file_size);
+    write_bytes(path, bytes);
+    expect_clean_answer(path);
+  }
 }
 
 // ---------------------------------------------------------------------------
@@ -803,8 +897,8 @@ TEST(PackReader, LazyChecksumIsThreadSafe) {
   for (auto& t : threads) t.join();
   EXPECT_EQ(good_views.load(), 160);
   EXPECT_EQ(bad_views.load(), 160);
-  EXPECT_TRUE(fails_with(pack->brdf(Side::kBack, 1).status(), path,
-                         "blob brdf_back/1 checksum mismatch"));
+  EXPECT_TRUE(
+      fails_with(pack->brdf(Side::kBack, 1).status(), path, "blob brdf_back/1 checksum mismatch"));
 }
 
 TEST(PackReader, ViewsSurviveAMove) {

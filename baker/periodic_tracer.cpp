@@ -1,0 +1,82 @@
+#include "baker/periodic_tracer.h"
+
+#include <cmath>
+#include <limits>
+
+namespace loom::bake {
+
+namespace {
+
+float wrap01(float v) {
+  float w = v - std::floor(v);
+  if (w >= 1.0f) w = 0.0f;  // floor rounding can give exactly 1 for tiny negatives
+  return w;
+}
+
+}  // namespace
+
+Result<PeriodicScene> PeriodicScene::build(const Sample& sample) {
+  if (sample.mesh.triangle_count() == 0) return error("the sample has no triangles");
+  if (!(sample.z_max > sample.z_min)) return error("the sample's slab is empty (z_min {} >= z_max {})", sample.z_min, sample.z_max);
+  PeriodicScene scene;
+  scene.sample_ = &sample;
+  scene.z_min_ = sample.z_min;
+  scene.z_max_ = sample.z_max;
+  const float extent = std::max({1.0f, std::fabs(sample.z_min), std::fabs(sample.z_max)});
+  scene.epsilon_ = 2e-5f * extent;
+  auto device = RayDevice::create();
+  if (!device) return device.status();
+  scene.device_ = *device;
+  scene.rays_ = std::make_unique<RayScene>(scene.device_);
+  auto id = scene.rays_->add_triangles(sample.mesh.positions, sample.mesh.indices);
+  if (!id) return id.status();
+  LOOM_RETURN_IF_ERROR(scene.rays_->commit());
+  return scene;
+}
+
+PeriodicHit PeriodicScene::trace(Vec3 origin, Vec3 dir) const {
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  PeriodicHit result;
+  Vec3 o(wrap01(origin.x), wrap01(origin.y), origin.z);
+  float travelled = 0;
+  for (int crossing = 0; crossing < kMaxCellCrossings; ++crossing) {
+    // Distance to the current cell's sides and to the slab's faces.
+    const float tx = dir.x > 0 ? (1.0f - o.x) / dir.x : (dir.x < 0 ? -o.x / dir.x : kInf);
+    const float ty = dir.y > 0 ? (1.0f - o.y) / dir.y : (dir.y < 0 ? -o.y / dir.y : kInf);
+    const float tz = dir.z > 0 ? (z_max_ - o.z) / dir.z : (dir.z < 0 ? (z_min_ - o.z) / dir.z : kInf);
+    const float t_cell = std::max(0.0f, std::min({tx, ty, tz}));
+    // A hair past the cell boundary so faces lying on it are never missed.
+    const Hit hit = rays_->intersect(Ray{o, dir, 0.0f, t_cell * (1.0f + 1e-6f) + 1e-7f});
+    if (hit.valid()) {
+      result.end = TraceEnd::kHit;
+      result.triangle = hit.prim_id;
+      const Vec3 p = o + dir * hit.t;
+      result.point = Vec3(wrap01(p.x), wrap01(p.y), p.z);
+      result.normal = normalize(hit.ng);
+      result.distance = travelled + hit.t;
+      return result;
+    }
+    if (tz <= tx && tz <= ty) {
+      result.end = dir.z > 0 ? TraceEnd::kExitFront : TraceEnd::kExitBack;
+      result.distance = travelled + tz;
+      return result;
+    }
+    // Step into the neighbouring cell: the crossed coordinate re-enters on the other side.
+    o = o + dir * t_cell;
+    travelled += t_cell;
+    if (tx <= ty) o.x = dir.x > 0 ? 0.0f : 1.0f;
+    if (ty <= tx) o.y = dir.y > 0 ? 0.0f : 1.0f;
+    o.x = std::clamp(o.x, 0.0f, 1.0f);
+    o.y = std::clamp(o.y, 0.0f, 1.0f);
+  }
+  result.end = TraceEnd::kLost;
+  result.distance = travelled;
+  return result;
+}
+
+bool PeriodicScene::escapes(Vec3 origin, Vec3 dir) const {
+  const TraceEnd end = trace(origin, dir).end;
+  return end == TraceEnd::kExitFront || end == TraceEnd::kExitBack;
+}
+
+}  // namespace loom::bake

@@ -1,0 +1,61 @@
+// A periodic texture sample in tile space (DESIGN §2), as the baker uses it.
+//
+// Tile space: x, y in [0,1) with period 1 in both, z the height in
+// [z_min, z_max] (tile units); the macro surface is z = 0 and +z its normal (the
+// "front"). A prepared sample's triangles lie inside the tile prism
+// [0,1]^2 x [z_min, z_max] (geometry crossing the sides has been cut there and
+// kept), so the infinite tiling is the sample translated by every integer (i, j).
+// Its triangles are the micro-patches of F_i and the shadow maps (remeshed to
+// even size). Faces are two-sided; each face has a material: Lambertian
+// reflectance and optional diffuse transmittance (thin sheets).
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "common/math.h"
+#include "common/mesh.h"
+#include "common/status.h"
+
+namespace loom::bake {
+
+struct Sample {
+  Mesh mesh;           // tile units, clipped to the tile prism, material per face
+  float z_min = 0.0f;  // slab bottom and top, z_min < z_max
+  float z_max = 0.0f;
+};
+
+// How a raw mesh becomes a Sample.
+struct PrepareOptions {
+  int target_micro_patches = 2048;    // remeshing target (triangle count, approximately)
+  bool remesh = true;                 // false: keep the (clipped, repaired) triangles as patches
+  double seam_tolerance = 1e-3;       // tile units: largest allowed seam mismatch
+  bool allow_seam_mismatch = false;   // go on (with a warning) beyond the tolerance
+  std::optional<float> z_min, z_max;  // override the slab (must contain the geometry)
+  bool has_holes = false;             // a zero-thickness sample must say it has holes
+};
+
+// What preparation found and did, for the bake's stats and messages.
+struct PrepareReport {
+  size_t input_triangles = 0;
+  size_t removed_degenerate = 0;
+  size_t clipped_triangles = 0;       // triangles after clipping to the tile
+  size_t micro_patches = 0;           // triangles after remeshing
+  double max_seam_mismatch = 0;       // tile units
+  double mean_patch_area = 0;         // tile units^2
+  std::vector<std::string> warnings;
+};
+
+// Reads a raw sample: .obj/.ply through common/mesh.h, .vdb through OpenVDB
+// (grid `vdb_grid`, or the first level set) meshed at its zero crossing.
+Result<Mesh> load_raw_sample(const std::filesystem::path& path, const std::string& vdb_grid = "");
+
+// Clips to the tile, removes degenerate faces, orients, checks the seams and
+// remeshes into micro-patches. `source` names the file in messages.
+Result<Sample> prepare_sample(const Mesh& raw, const PrepareOptions& options, const std::string& source,
+                              PrepareReport* report = nullptr);
+
+}  // namespace loom::bake
