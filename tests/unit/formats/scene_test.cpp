@@ -128,8 +128,8 @@ INSTANTIATE_TEST_SUITE_P(
                  {"/objects/0/file", "no such file \"missing.obj\""}},
         BadScene{"mesh wrong format", with_objects(kWhite, R"({"type": "mesh", "file": "cube.mtl"})"),
                  {"/objects/0/file", "unsupported mesh format"}}),
-    [](const ::testing::TestParamInfo<BadScene>& info) {
-      std::string n = info.param.name;
+    [](const ::testing::TestParamInfo<BadScene>& param_info) {
+      std::string n = param_info.param.name;
       for (char& ch : n)
         if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
       return n;
