@@ -17,6 +17,7 @@ endfunction()
 
 loom_test_binary(loom_common_tests common loom_common)
 loom_test_binary(loom_formats_tests formats loom_formats)
+loom_test_binary(loom_baker_tests baker loom_baker)
 loom_test_binary(loom_renderer_tests renderer loom_renderer)
 
 if(LOOM_BUILD_BENCHMARKS)
