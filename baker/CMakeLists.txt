@@ -4,6 +4,24 @@
 # rest rebuilds fast.
 file(GLOB LOOM_BAKER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 list(FILTER LOOM_BAKER_SOURCES EXCLUDE REGEX ".*/main\\.cpp$")
+# The CGAL files of sample preparation build in their own small library: CGAL is
+# slow to compile (clipping ~75 s) and adds -frounding-math to what links it.
+set(LOOM_BAKER_CGAL_SOURCES
+  ${CMAKE_CURRENT_SOURCE_DIR}/sample_clip.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/sample_remesh.cpp)
+list(REMOVE_ITEM LOOM_BAKER_SOURCES ${LOOM_BAKER_CGAL_SOURCES})
+add_library(loom_baker_cgal STATIC ${LOOM_BAKER_CGAL_SOURCES})
+target_link_libraries(loom_baker_cgal PUBLIC loom_common PRIVATE CGAL::CGAL)
+loom_target_defaults(loom_baker_cgal)
+# GCC's -Wnull-dereference fires inside CGAL's inlined code, where being a
+# system header does not silence it (a source property, to come after the
+# project's warning flags).
+set_source_files_properties(${LOOM_BAKER_CGAL_SOURCES} PROPERTIES COMPILE_OPTIONS -Wno-null-dereference)
+
 add_library(loom_baker STATIC ${LOOM_BAKER_SOURCES})
-target_link_libraries(loom_baker PUBLIC loom_formats)
+target_link_libraries(loom_baker PUBLIC loom_formats PRIVATE loom_baker_cgal OpenVDB::openvdb)
 loom_target_defaults(loom_baker)
+
+add_executable(loom-bake main.cpp)
+target_link_libraries(loom-bake PRIVATE loom_baker CLI11::CLI11)
+loom_target_defaults(loom-bake)

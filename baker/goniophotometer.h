@@ -3,15 +3,16 @@
 //
 // For each finest-level cell and incident bin i (front: light from +z; back:
 // from -z), K rays enter: stratified points on the macro plane z = 0 inside the
-// cell, stratified directions inside bin i weighted by cos(theta) (constant
-// radiance over the bin), each starting just outside the slab on the line that
+// cell, stratified directions inside bin i with density proportional to
+// cos(theta) (constant radiance over the bin: every ray carries 1/K of the
+// incident energy), each starting just outside the slab on the line that
 // crosses z = 0 at its point (the cell that "receives" it). Paths bounce on the
 // Lambertian micro-materials (reflection, and diffuse transmission through thin
 // sheets) with Russian roulette, up to `bounces` interactions; each exit is
 // attributed to (cell, exit bin, side). Then, exactly as DESIGN §4 defines:
 //   brdf(i,o)  = energy leaving to the incident side in bin o / incident energy / projsolid(o)
 //   btdf(i,o)  = the same for light leaving on the other side after >= 1 interaction
-//   transparency(i) = fraction crossing the slab touching nothing
+//   transparency(i) = fraction of the incident energy crossing the slab touching nothing
 // A parent cell's tables are the mean of its four children.
 #pragma once
 
@@ -22,18 +23,29 @@
 #include <nlohmann/json.hpp>
 
 #include "baker/periodic_tracer.h"
+#include "common/bins.h"
 #include "common/progress.h"
 #include "common/status.h"
 
 namespace loom::bake {
 
+// Option ranges bake_bsdf accepts (anything else is refused with a Status).
+inline constexpr int kGonioMaxBinsPerAxis = 32;  // and at least kMinBinsPerAxis
+inline constexpr int kGonioMaxLevels = 8;
+inline constexpr int kGonioMaxSamples = 1 << 20;
+inline constexpr int kGonioMaxBounces = 1000;
+// Largest total size of the tables (all sides, levels and standard errors), bytes.
+inline constexpr uint64_t kGonioMaxTableBytes = uint64_t(8) << 30;
+
 struct GonioOptions {
-  int levels = 3;         // pyramid levels L (level l has 2^l x 2^l cells)
-  int bins_per_axis = 8;  // N
-  int samples = 256;      // rays per finest cell and incident bin
-  int bounces = 16;       // most interactions a path may have
+  int levels = 3;         // pyramid levels L (level l has 2^l x 2^l cells), in [1, kGonioMaxLevels]
+  int bins_per_axis = 8;  // N, in [kMinBinsPerAxis, kGonioMaxBinsPerAxis]
+  int samples = 256;      // rays per finest cell and incident bin, in [1, kGonioMaxSamples]
+  int bounces = 16;       // most interactions a path may have, in [1, kGonioMaxBounces]
   uint64_t seed = 1;
   Progress* progress = nullptr;  // advanced once per (side, finest cell, incident bin)
+  // Also return the finest level's per-entry standard errors (BsdfTables::*_se).
+  bool keep_standard_errors = false;
 };
 
 // Tables in the pack's layouts (formats/pack.h): per side (0 front, 1 back) and level.
@@ -43,14 +55,40 @@ struct BsdfTables {
   std::array<std::vector<std::vector<float>>, 2> brdf, btdf;
   // [side][level]: [2^l, 2^l, B]
   std::array<std::vector<std::vector<float>>, 2> transparency;
-  uint64_t rays = 0;  // rays traced (every segment Embree saw)
+  // Path segments traced: PeriodicScene::trace calls (each may cross several
+  // tile cells, i.e. make several Embree queries).
+  uint64_t rays = 0;
+  uint64_t paths = 0;            // primary rays: 2 sides * cells * B * samples
+  uint64_t lost_paths = 0;       // paths the tracer lost (grazing along the slab); absorbed
+  uint64_t truncated_paths = 0;  // paths stopped at `bounces` interactions; absorbed
+  // Per incident side: energy of lost / truncated paths over the incident energy.
+  std::array<double, 2> lost_fraction{}, truncated_fraction{};
+  double seconds = 0;  // wall time of bake_bsdf
   // Monte Carlo standard errors, finest level: {"brdf_front": {"mean_abs":..,"max_abs":..,
-  // "mean_rel":..}, ...} and the directional albedo's; goes into the pack's error_summary.
+  // "mean_rel":..}, ...} for brdf, btdf, transparency, albedo (directional albedo) and
+  // transmitted_albedo, per side; the lost and truncated energy fractions and path
+  // counts; goes into the pack's error_summary.
   nlohmann::json error_summary;
+
+  // Only with GonioOptions::keep_standard_errors, else empty: the finest level's
+  // standard errors, [side] in the layouts of brdf/btdf/transparency[side][levels-1],
+  // and of the directional albedo sum_o brdf(i,o) * projsolid(o) and its BTDF
+  // counterpart, [2^l, 2^l, B, 3]. They are the i.i.d. estimates (sample variance
+  // of the per-ray contributions / K, 0 when samples = 1), which stratification
+  // makes pessimistic.
+  std::array<std::vector<float>, 2> brdf_se, btdf_se, transparency_se, albedo_se, transmitted_albedo_se;
 };
 
 // Runs the whole simulation on all cores (TBB), deterministic for (seed, options)
-// whatever the thread count.
+// whatever the thread count. Fails (a Status) on options outside the ranges
+// above, on tables larger than kGonioMaxTableBytes, and on a sample whose faces
+// lack materials or whose materials are not physical (reflectance and
+// transmittance in [0,1], their sum at most 1 per channel).
 Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& options);
+
+// A direction in bin `bin` of hemisphere `side` (pointing away from the
+// surface) with density proportional to |cos theta| inside the bin, from
+// (u1, u2) in [0,1]^2 by inversion, so that stratified inputs stay stratified.
+Vec3 sample_bin_cosine(const HemisphereBins& bins, int bin, Side side, double u1, double u2);
 
 }  // namespace loom::bake

@@ -6,10 +6,29 @@
 //
 // Definition (it makes the V-groove test exact): light arrives from direction
 // w_k (pointing toward the light) with irradiance 1 on a plane perpendicular to
-// w_k. Patch j's direct irradiance is E_j = V_j(w_k) |n_j . w_k| on the side
-// facing the light, its direct radiosity B_j = rho_j E_j (plus tau_j E_j on the
-// far side of thin sheets). F_i(k) = rho_i / pi * sum_j F_ij B_j, the radiance
-// leaving i from the light it receives by exactly one inter-reflection, RGB.
+// w_k; w_k is bin k's centre direction (HemisphereBins::sphere_direction(k)), a
+// point sample of the bin, not an average over it. Patch j's direct irradiance
+// is E_j = V_j(w_k) |n_j . w_k| on its lit side (the side facing w_k), where V_j
+// is the fraction of j's area from which w_k is unoccluded in the periodic
+// tiling. Its direct radiosity is B_j = rho_j E_j leaving the lit side and
+// B'_j = tau_j E_j leaving the other side (thin sheets; 0 when opaque). Then
+//   F_i(k) = rho_i / pi * sum_{j, side} F_{i,(j,side)} B_{j,side},
+// the radiance leaving i's FRONT side (the side its geometric normal
+// (v1-v0)x(v2-v0) points to) from the light it receives by exactly one
+// inter-reflection, per RGB channel. F_{i,(j,side)} is the periodic form factor
+// from i's front side to that side of j. Faces are two-sided, but F_i is
+// stored for the front side only (one value per patch and bin, the pack's
+// layout): the radiance inter-reflected off a patch's back side is not baked,
+// so a sample should be oriented with fronts toward where it is seen from
+// (prepare_sample orients it). Radiosity is constant per patch (the radiosity
+// assumption), so F_i is exactly this discretized quantity.
+//
+// Estimation: form_factor_rays cosine-weighted rays from uniform random points
+// on i's front (offset by PeriodicScene::epsilon along +n_i), each tallied as
+// (patch hit, side hit) or a miss; these depend on geometry only and serve every
+// bin. V_j(w_k) from visibility_rays uniform points on j (offset to the lit
+// side). Cost: P * (form_factor_rays + 2N^2 * visibility_rays) rays plus
+// P * 2N^2 * (distinct hits per patch) arithmetic.
 #pragma once
 
 #include <cstdint>
@@ -21,20 +40,30 @@
 
 namespace loom::bake {
 
+// Most rays per patch (per bin for visibility) an option may ask for.
+inline constexpr int kMaxFormFactorRays = 1 << 20;
+inline constexpr int kMaxVisibilityRays = 1 << 16;
+
 struct InterreflectionOptions {
   int bins_per_axis = 8;
-  int form_factor_rays = 256;  // cosine-weighted rays per micro-patch (per side)
+  int form_factor_rays = 256;  // cosine-weighted rays per micro-patch, from its front side
   int visibility_rays = 4;     // rays per patch and bin for direct visibility
-  uint64_t seed = 1;
+  uint64_t seed = 1;           // deterministic per patch: the same values on any thread count
   Progress* progress = nullptr;  // advanced once per micro-patch
 };
 
 struct Interreflection {
-  std::vector<float> values;  // [patch][2 N^2 sphere bins][3]
-  uint64_t rays = 0;
-  double mean_std_error = 0;  // Monte Carlo standard error, mean over entries
+  std::vector<float> values;     // F_i: [patch][2 N^2 sphere bins][3], 1/sr (radiance per irradiance)
+  // Monte Carlo standard error of each value, same layout: the spread of the
+  // form-factor rays' estimates plus the binomial error of the visibilities
+  // V_j, treated as independent.
+  std::vector<float> std_error;
+  uint64_t rays = 0;              // rays traced (PeriodicScene::trace/escapes calls)
+  double mean_std_error = 0;      // mean of std_error over all entries
 };
 
+// Runs on all cores of the current TBB arena. Errors: options out of range, or
+// a face whose material index is missing or out of range.
 Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const InterreflectionOptions& options);
 
 }  // namespace loom::bake

@@ -30,7 +30,9 @@ struct Sample {
 
 // How a raw mesh becomes a Sample.
 struct PrepareOptions {
-  int target_micro_patches = 2048;    // remeshing target (triangle count, approximately)
+  // Remeshing target (triangle count, approximately); never below the clipped
+  // sample's own triangle count, so remeshing refines but never coarsens.
+  int target_micro_patches = 2048;
   bool remesh = true;                 // false: keep the (clipped, repaired) triangles as patches
   double seam_tolerance = 1e-3;       // tile units: largest allowed seam mismatch
   bool allow_seam_mismatch = false;   // go on (with a warning) beyond the tolerance
@@ -44,17 +46,29 @@ struct PrepareReport {
   size_t removed_degenerate = 0;
   size_t clipped_triangles = 0;       // triangles after clipping to the tile
   size_t micro_patches = 0;           // triangles after remeshing
-  double max_seam_mismatch = 0;       // tile units
+  double max_seam_mismatch = 0;       // tile units; infinite when geometry is cut on one side only
   double mean_patch_area = 0;         // tile units^2
+  size_t interior_boundary_edges = 0; // rims of holes and thin sheets (allowed; the seams are not among them)
+  size_t flipped_components = 0;      // connected components whose orientation was reversed
   std::vector<std::string> warnings;
 };
 
 // Reads a raw sample: .obj/.ply through common/mesh.h, .vdb through OpenVDB
-// (grid `vdb_grid`, or the first level set) meshed at its zero crossing.
+// (grid `vdb_grid`, or the first level set) meshed at its zero crossing with
+// outward normals and one default material (baker/vdb_input.h). A grid name
+// for a mesh file is an error.
 Result<Mesh> load_raw_sample(const std::filesystem::path& path, const std::string& vdb_grid = "");
 
-// Clips to the tile, removes degenerate faces, orients, checks the seams and
-// remeshes into micro-patches. `source` names the file in messages.
+// Welds, orients (closed components outward, open ones toward +z), clips to the
+// tile, removes degenerate faces, checks the seams and remeshes into
+// micro-patches (boundary and material-border edges kept, so opposite seams
+// share their vertices). A mesh without materials gets one default material.
+// Refuses, with a sentence naming `source`: no triangles (or none inside the
+// tile), non-finite coordinates, bad indices or material ids, seams that do not
+// match within seam_tolerance (unless allow_seam_mismatch: then a warning),
+// z overrides that cut the geometry, and a zero-thickness slab unless
+// has_holes (then padded by 1e-4 each side). Boundary edges inside the tile
+// (holed sheets, ribbons) are allowed. See the top of sample_prepare.cpp.
 Result<Sample> prepare_sample(const Mesh& raw, const PrepareOptions& options, const std::string& source,
                               PrepareReport* report = nullptr);
 

@@ -1,6 +1,13 @@
 // Self-shadow maps (DESIGN §4, paper §2 Fig. 3): per micro-patch sample point,
 // one bit per sphere bin: 1 when a ray from the point in that bin's direction
 // leaves the slab (through the periodic tiling) without hitting geometry.
+//
+// The sample point of a micro-patch is its centroid. Faces are two-sided: a ray
+// starts a hair (PeriodicScene::epsilon) off the face, on the side its direction
+// points to, so a front-hemisphere bit of a patch facing down asks about the
+// space under it. Directions (nearly) in the face's plane get the same offset
+// (the sign of n.d, + when it is exactly 0). A degenerate (zero-area) patch has no
+// normal; its rays start a hair along their own direction.
 #pragma once
 
 #include <cstdint>
@@ -12,20 +19,29 @@
 
 namespace loom::bake {
 
+// Most rays per bin an option may ask for (absurd values are refused).
+inline constexpr int kMaxShadowRaysPerBin = 1024;
+
 struct ShadowOptions {
   int bins_per_axis = 8;
-  int rays_per_bin = 4;   // jittered rays per bin; the bit is set when most of them escape
-  uint64_t seed = 1;
+  // Rays per bin. 1: the bin's centre direction. More: n-rooks jittered
+  // directions inside the bin; the bit is set when more than half of them
+  // escape (a tie counts as shadowed).
+  int rays_per_bin = 4;
+  uint64_t seed = 1;  // patch p draws from Rng(seed, p): the same bits on any thread count
   Progress* progress = nullptr;  // advanced once per micro-patch
 };
 
 struct ShadowMaps {
-  // [patch][shadow_words_per_patch(N)] u64: sphere bin s is bit s%64 of word s/64.
+  // [patch][shadow_words_per_patch(N)] u64: sphere bin s is bit s%64 of word s/64;
+  // the unused high bits of the last word are 0.
   std::vector<uint64_t> words;
   std::vector<Vec3> sample_points;  // one per micro-patch (its centroid), tile units
-  uint64_t rays = 0;
+  uint64_t rays = 0;                // rays traced (PeriodicScene::escapes calls)
 };
 
+// Bakes the maps of every triangle of scene.sample() on all cores of the current
+// TBB arena. Errors: bins_per_axis or rays_per_bin out of range.
 Result<ShadowMaps> bake_shadow_maps(const PeriodicScene& scene, const ShadowOptions& options);
 
 }  // namespace loom::bake

@@ -32,3 +32,16 @@ target_include_directories(loom_stb SYSTEM INTERFACE ${STB_INCLUDE_DIR})
 function(loom_target_defaults target)
   target_link_libraries(${target} PRIVATE loom_warnings)
 endfunction()
+
+# CGAL (header-only, Polygon_mesh_processing) and OpenVDB, for sample preparation
+# in the baker only. CGAL::CGAL adds -frounding-math to whatever links it, so only
+# the small loom_baker_cgal library links it (PRIVATE). OpenVDB ships a Find
+# module whose folder also holds stale FindTBB/FindOpenEXR: it joins
+# CMAKE_MODULE_PATH here, after the CONFIG finds of TBB, Imath and OpenEXR above,
+# and it needs Boost iostreams (libboost-iostreams-dev).
+find_package(CGAL CONFIG REQUIRED)
+find_path(LOOM_OPENVDB_MODULE_DIR FindOpenVDB.cmake
+  PATHS /usr/lib/${CMAKE_LIBRARY_ARCHITECTURE}/cmake/OpenVDB /usr/local/lib/cmake/OpenVDB /usr/lib/cmake/OpenVDB
+  NO_DEFAULT_PATH REQUIRED)
+list(APPEND CMAKE_MODULE_PATH ${LOOM_OPENVDB_MODULE_DIR})
+find_package(OpenVDB REQUIRED COMPONENTS openvdb)

@@ -1,0 +1,204 @@
+#include "baker/bake.h"
+
+#include <memory>
+
+#include <nlohmann/json.hpp>
+#include <tbb/global_control.h>
+
+#include "baker/goniophotometer.h"
+#include "baker/interreflection.h"
+#include "baker/periodic_tracer.h"
+#include "baker/shadow_maps.h"
+#include "common/bins.h"
+#include "common/progress.h"
+#include "formats/pack.h"
+
+namespace loom::bake {
+
+namespace {
+
+Status in_range(const char* option, long long value, long long lo, long long hi) {
+  if (value < lo || value > hi) return error("{} {} is out of range; expected {}..{}", option, value, lo, hi);
+  return Status::ok();
+}
+
+std::unique_ptr<Progress> make_progress(const BakeOptions& options, const char* label, uint64_t total) {
+  return std::make_unique<Progress>(label, total, options.progress && Progress::stderr_is_terminal());
+}
+
+}  // namespace
+
+Status validate(const BakeOptions& o) {
+  LOOM_RETURN_IF_ERROR(in_range("--levels", o.levels, 1, kMaxBakeLevels));
+  LOOM_RETURN_IF_ERROR(in_range("--bins", o.bins_per_axis, kMinBinsPerAxis, kMaxBakeBins));
+  LOOM_RETURN_IF_ERROR(in_range("--samples", o.samples, 1, kMaxBakeSamples));
+  LOOM_RETURN_IF_ERROR(in_range("--bounces", o.bounces, 1, kMaxBakeBounces));
+  LOOM_RETURN_IF_ERROR(in_range("--threads", o.threads, 0, kMaxBakeThreads));
+  LOOM_RETURN_IF_ERROR(in_range("--microfacets", o.prepare.target_micro_patches, kMinMicroPatches, kMaxMicroPatches));
+  LOOM_RETURN_IF_ERROR(in_range("--shadow-rays", o.shadow_rays_per_bin, 1, 4096));
+  LOOM_RETURN_IF_ERROR(in_range("--form-factor-rays", o.form_factor_rays, 1, 1 << 20));
+  for (const auto& c : {o.reflectance_override, o.transmittance_override})
+    if (c && !(c->r >= 0 && c->g >= 0 && c->b >= 0 && c->r <= 1 && c->g <= 1 && c->b <= 1))
+      return error("material overrides must lie in [0, 1]");
+  if (o.reflectance_override && o.transmittance_override)
+    for (int ch = 0; ch < 3; ++ch)
+      if ((*o.reflectance_override)[ch] + (*o.transmittance_override)[ch] > 1.0f)
+        return error("reflectance + transmittance exceeds 1 (the material would create energy)");
+  if (o.prepare.z_min.has_value() != o.prepare.z_max.has_value())
+    return error("--z-range needs both z_min and z_max");
+  if (o.prepare.z_min && !(*o.prepare.z_min < *o.prepare.z_max))
+    return error("--z-range {},{} is empty; expected z_min < z_max", *o.prepare.z_min, *o.prepare.z_max);
+  return Status::ok();
+}
+
+Status bake(const std::filesystem::path& sample_path, const std::filesystem::path& pack_path,
+            const BakeOptions& options, Stats& stats) {
+  const std::string source = sample_path.string();
+  if (Status s = validate(options); !s) return error("{}: {}", source, s.message());
+  std::optional<tbb::global_control> threads;
+  if (options.threads > 0) threads.emplace(tbb::global_control::max_allowed_parallelism, size_t(options.threads));
+  const Timer total;
+
+  // 1. The sample.
+  Timer phase;
+  auto raw = load_raw_sample(sample_path, options.vdb_grid);
+  if (!raw) return raw.status();
+  for (MeshMaterial& m : raw->materials) {
+    if (options.reflectance_override) m.reflectance = *options.reflectance_override;
+    if (options.transmittance_override) m.transmittance = *options.transmittance_override;
+    for (int ch = 0; ch < 3; ++ch)
+      if (m.reflectance[ch] + m.transmittance[ch] > 1.0f + 1e-6f)
+        return error("{}: material \"{}\" reflects and transmits more than it receives (Kd + Tf > 1)", source, m.name);
+  }
+  PrepareReport prep;
+  auto prepared = prepare_sample(*raw, options.prepare, source, &prep);
+  if (!prepared) return prepared.status();
+  const Sample& sample = *prepared;
+  stats.set("time/prepare_s", phase.seconds());
+  stats.set("prepare/input_triangles", prep.input_triangles);
+  stats.set("prepare/removed_degenerate", prep.removed_degenerate);
+  stats.set("prepare/clipped_triangles", prep.clipped_triangles);
+  stats.set("prepare/micro_patches", prep.micro_patches);
+  stats.set("prepare/max_seam_mismatch", prep.max_seam_mismatch);
+  stats.set("prepare/mean_patch_area", prep.mean_patch_area);
+  stats.set("prepare/warnings", prep.warnings);
+  stats.set("sample/z_min", sample.z_min);
+  stats.set("sample/z_max", sample.z_max);
+
+  auto scene = PeriodicScene::build(sample);
+  if (!scene) return error("{}: {}", source, scene.message());
+
+  // 2. BRDF / BTDF / transparency pyramids.
+  phase.reset();
+  const int cells = 1 << (options.levels - 1);
+  const int bins = options.bins_per_axis * options.bins_per_axis;
+  GonioOptions gonio;
+  gonio.levels = options.levels;
+  gonio.bins_per_axis = options.bins_per_axis;
+  gonio.samples = options.samples;
+  gonio.bounces = options.bounces;
+  gonio.seed = options.seed;
+  auto gonio_progress = make_progress(options, "bsdf", uint64_t(2) * cells * cells * bins);
+  gonio.progress = gonio_progress.get();
+  auto tables = bake_bsdf(*scene, gonio);
+  gonio_progress->finish();
+  if (!tables) return error("{}: {}", source, tables.message());
+  const double gonio_s = phase.seconds();
+  stats.set("time/bsdf_s", gonio_s);
+  stats.set("rays/bsdf", tables->rays);
+
+  // 3. Self-shadow maps.
+  phase.reset();
+  ShadowOptions shadow;
+  shadow.bins_per_axis = options.bins_per_axis;
+  shadow.rays_per_bin = options.shadow_rays_per_bin;
+  shadow.seed = options.seed;
+  auto shadow_progress = make_progress(options, "shadow maps", sample.mesh.triangle_count());
+  shadow.progress = shadow_progress.get();
+  auto shadows = bake_shadow_maps(*scene, shadow);
+  shadow_progress->finish();
+  if (!shadows) return error("{}: {}", source, shadows.message());
+  stats.set("time/shadow_maps_s", phase.seconds());
+  stats.set("rays/shadow_maps", shadows->rays);
+
+  // 4. F_i.
+  phase.reset();
+  InterreflectionOptions fi;
+  fi.bins_per_axis = options.bins_per_axis;
+  fi.form_factor_rays = options.form_factor_rays;
+  fi.seed = options.seed;
+  auto fi_progress = make_progress(options, "interreflection", sample.mesh.triangle_count());
+  fi.progress = fi_progress.get();
+  auto inter = bake_interreflection(*scene, fi);
+  fi_progress->finish();
+  if (!inter) return error("{}: {}", source, inter.message());
+  stats.set("time/interreflection_s", phase.seconds());
+  stats.set("rays/interreflection", inter->rays);
+
+  // 5. The pack.
+  phase.reset();
+  const Mesh& mesh = sample.mesh;
+  std::vector<float> vertices, materials;
+  vertices.reserve(mesh.positions.size() * 3);
+  for (const Vec3& p : mesh.positions) vertices.insert(vertices.end(), {p.x, p.y, p.z});
+  for (const MeshMaterial& m : mesh.materials)
+    materials.insert(materials.end(), {m.reflectance.r, m.reflectance.g, m.reflectance.b, m.transmittance.r,
+                                       m.transmittance.g, m.transmittance.b});
+  nlohmann::json error_summary = tables->error_summary;
+  error_summary["interreflection_mean_std_error"] = inter->mean_std_error;
+  nlohmann::json metadata = {
+      {"bake",
+       {{"sample", sample_path.filename().string()},
+        {"levels", options.levels},
+        {"bins_per_axis", options.bins_per_axis},
+        {"samples", options.samples},
+        {"bounces", options.bounces},
+        {"seed", options.seed},
+        {"shadow_rays_per_bin", options.shadow_rays_per_bin},
+        {"form_factor_rays", options.form_factor_rays},
+        {"micro_patches", prep.micro_patches},
+        {"max_seam_mismatch", prep.max_seam_mismatch}}},
+      {"error_summary", error_summary}};
+
+  PackHeader header;
+  header.bins_per_axis = options.bins_per_axis;
+  header.levels = options.levels;
+  header.micro_patch_count = mesh.triangle_count();
+  header.vertex_count = mesh.positions.size();
+  header.triangle_count = mesh.triangle_count();
+  header.material_count = mesh.materials.size();
+  header.z_min = sample.z_min;
+  header.z_max = sample.z_max;
+  header.metadata_json = metadata.dump();
+  PackWriter writer(header);
+  for (int side = 0; side < 2; ++side) {
+    const Side s = side == 0 ? Side::kFront : Side::kBack;
+    for (int l = 0; l < options.levels; ++l) {
+      LOOM_RETURN_IF_ERROR(writer.add(brdf_kind(s), l, std::span<const float>(tables->brdf[size_t(side)][size_t(l)])));
+      LOOM_RETURN_IF_ERROR(writer.add(btdf_kind(s), l, std::span<const float>(tables->btdf[size_t(side)][size_t(l)])));
+      LOOM_RETURN_IF_ERROR(
+          writer.add(transparency_kind(s), l, std::span<const float>(tables->transparency[size_t(side)][size_t(l)])));
+    }
+  }
+  LOOM_RETURN_IF_ERROR(writer.add(BlobKind::kShadowMaps, 0, std::span<const uint64_t>(shadows->words)));
+  LOOM_RETURN_IF_ERROR(writer.add(BlobKind::kInterreflection, 0, std::span<const float>(inter->values)));
+  LOOM_RETURN_IF_ERROR(writer.add(BlobKind::kVertices, 0, std::span<const float>(vertices)));
+  LOOM_RETURN_IF_ERROR(writer.add(BlobKind::kTriangles, 0, std::span<const uint32_t>(mesh.indices)));
+  LOOM_RETURN_IF_ERROR(writer.add(BlobKind::kTriangleMaterials, 0, std::span<const uint32_t>(mesh.face_materials)));
+  LOOM_RETURN_IF_ERROR(writer.add(BlobKind::kMaterials, 0, std::span<const float>(materials)));
+  LOOM_RETURN_IF_ERROR(writer.write(pack_path));
+  stats.set("time/write_s", phase.seconds());
+
+  const uint64_t rays = tables->rays + shadows->rays + inter->rays;
+  const double seconds = total.seconds();
+  stats.set("rays/total", rays);
+  stats.set("rays_per_second", seconds > 0 ? double(rays) / seconds : 0.0);
+  stats.set("rays_per_second_bsdf", gonio_s > 0 ? double(tables->rays) / gonio_s : 0.0);
+  stats.set("time/total_s", seconds);
+  stats.set("memory/peak_rss_bytes", peak_resident_bytes());
+  stats.set("error_summary", error_summary);
+  stats.set("pack", pack_path.string());
+  return Status::ok();
+}
+
+}  // namespace loom::bake

@@ -1,0 +1,55 @@
+// The whole bake: sample file in, complete pack out (DESIGN §4-5).
+//
+// load -> prepare (clip, repair, seams, remesh) -> periodic ray scene ->
+// BRDF/BTDF/transparency pyramids -> self-shadow maps -> F_i -> pack, written
+// atomically. Every table is simulated over the infinite periodic tiling.
+// Deterministic for a seed, whatever the thread count.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+
+#include "baker/sample.h"
+#include "common/math.h"
+#include "common/stats.h"
+#include "common/status.h"
+
+namespace loom::bake {
+
+// Limits on options (absurd values are refused with a message, see --help).
+inline constexpr int kMaxBakeBins = 32;
+inline constexpr int kMaxBakeLevels = 8;
+inline constexpr int kMaxBakeSamples = 1 << 20;
+inline constexpr int kMaxBakeBounces = 1000;
+inline constexpr int kMinMicroPatches = 8;
+inline constexpr int kMaxMicroPatches = 1 << 20;
+inline constexpr int kMaxBakeThreads = 1024;
+
+struct BakeOptions {
+  int levels = 3;
+  int bins_per_axis = 8;
+  int samples = 1024;          // goniophotometer rays per finest cell and incident bin
+  int bounces = 16;            // most interactions per path
+  uint64_t seed = 1;
+  int threads = 0;             // 0: all cores
+  int shadow_rays_per_bin = 4;
+  int form_factor_rays = 256;  // per micro-patch, for F_i
+  std::string vdb_grid;        // .vdb input: grid name ("" = first level set)
+  std::optional<Rgb> reflectance_override;
+  std::optional<Rgb> transmittance_override;
+  PrepareOptions prepare;      // micro-patch target, seams, z-range, holes
+  bool progress = true;
+};
+
+// Checks every option's range; the message names the option.
+Status validate(const BakeOptions& options);
+
+// Bakes `sample_path` into `pack_path`. On failure nothing is written (a previous
+// file at `pack_path` stays as it was). Fills `stats` with rays, rays per second,
+// time per table, peak memory, preparation figures and error estimates.
+Status bake(const std::filesystem::path& sample_path, const std::filesystem::path& pack_path,
+            const BakeOptions& options, Stats& stats);
+
+}  // namespace loom::bake

@@ -1,0 +1,231 @@
+// Texture-scale inter-reflection F_i by one-bounce micro-radiosity on the
+// periodic micro-patches (see interreflection.h for the exact definition).
+//
+//   1. Per patch (parallel): form-factor rays from its front side, tallied by
+//      (patch hit, side hit); and, per incident bin, its direct irradiance
+//      E_j = V_j |n_j . w_k| with the lit side in its sign.
+//   2. Per patch (parallel): for every bin, gather the radiosity of the sides its
+//      rays hit, B = rho E on the lit side, tau E on the other.
+#include "baker/interreflection.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <numeric>
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include "common/bins.h"
+#include "common/rng.h"
+#include "common/sampling.h"
+
+namespace loom::bake {
+namespace {
+
+// Seeds of the two random streams of a patch (each drawn as Rng(seed ^ salt, patch)),
+// kept apart from each other and from the shadow maps' Rng(seed, patch).
+constexpr uint64_t kFormFactorSalt = 0x6a09e667f3bcc908ULL;
+constexpr uint64_t kVisibilitySalt = 0xbb67ae8584caa73bULL;
+
+struct Patch {
+  Vec3 v0, e1, e2;  // v1 - v0, v2 - v0
+  Vec3 normal;      // unit (v1-v0)x(v2-v0); the front side
+  bool degenerate = false;
+  Rgb reflectance, transmittance;
+
+  Vec3 point(Rng& rng) const {
+    const Vec2 b = sample_uniform_triangle(rng.uniform(), rng.uniform());
+    return v0 + e1 * b.x + e2 * b.y;
+  }
+};
+
+// One (patch, side) that form-factor rays of a patch hit, and how many did.
+struct Tally {
+  uint32_t key;  // 2 * patch + side (0 front, 1 back)
+  uint32_t count;
+};
+
+Status check_options(const InterreflectionOptions& options) {
+  if (options.bins_per_axis < kMinBinsPerAxis || options.bins_per_axis > kMaxBinsPerAxis)
+    return error("inter-reflection: bins_per_axis {} is outside [{}, {}]", options.bins_per_axis,
+                 kMinBinsPerAxis, kMaxBinsPerAxis);
+  if (options.form_factor_rays < 1 || options.form_factor_rays > kMaxFormFactorRays)
+    return error("inter-reflection: form_factor_rays {} is outside [1, {}]", options.form_factor_rays,
+                 kMaxFormFactorRays);
+  if (options.visibility_rays < 1 || options.visibility_rays > kMaxVisibilityRays)
+    return error("inter-reflection: visibility_rays {} is outside [1, {}]", options.visibility_rays,
+                 kMaxVisibilityRays);
+  return Status::ok();
+}
+
+Result<std::vector<Patch>> make_patches(const Mesh& mesh) {
+  const size_t count = mesh.triangle_count();
+  if (count >= (size_t(1) << 31)) return error("inter-reflection: {} micro-patches are too many", count);
+  if (mesh.face_materials.size() != count)
+    return error("inter-reflection: the sample has {} face materials for {} triangles", mesh.face_materials.size(),
+                 count);
+  std::vector<Patch> patches(count);
+  for (size_t i = 0; i < count; ++i) {
+    const uint32_t material = mesh.face_materials[i];
+    if (material >= mesh.materials.size())
+      return error("inter-reflection: triangle {} has material {} but the sample has {} materials", i, material,
+                   mesh.materials.size());
+    Patch& p = patches[i];
+    p.v0 = mesh.positions[mesh.indices[3 * i + 0]];
+    p.e1 = mesh.positions[mesh.indices[3 * i + 1]] - p.v0;
+    p.e2 = mesh.positions[mesh.indices[3 * i + 2]] - p.v0;
+    const Vec3 ng = cross(p.e1, p.e2);
+    const float ng_length = length(ng);
+    p.degenerate = !(ng_length > 0) || !std::isfinite(ng_length);
+    p.normal = p.degenerate ? Vec3(0, 0, 1) : ng / ng_length;
+    p.reflectance = mesh.materials[material].reflectance;
+    p.transmittance = mesh.materials[material].transmittance;
+  }
+  return patches;
+}
+
+}  // namespace
+
+Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const InterreflectionOptions& options) {
+  LOOM_RETURN_IF_ERROR(check_options(options));
+  auto made = make_patches(scene.sample().mesh);
+  if (!made) return made.status();
+  const std::vector<Patch>& patches = *made;
+  const size_t patch_count = patches.size();
+  const HemisphereBins bins(options.bins_per_axis);
+  const auto bin_count = static_cast<size_t>(bins.sphere_count());
+  const int ff_rays = options.form_factor_rays;
+  const int vis_rays = options.visibility_rays;
+  const float eps = scene.epsilon();
+
+  std::vector<Vec3> light_dirs(bin_count);
+  for (size_t k = 0; k < bin_count; ++k) light_dirs[k] = bins.sphere_direction(int(k));
+
+  // Step 1 output. irradiance[j][k] = V_j |n_j . w_k|, signed: > 0 when the front
+  // side is lit, < 0 the back. irradiance_var: its estimate's variance.
+  std::vector<std::vector<Tally>> tallies(patch_count);
+  std::vector<float> irradiance(patch_count * bin_count, 0.0f);
+  std::vector<float> irradiance_var(patch_count * bin_count, 0.0f);
+  std::vector<uint64_t> patch_rays(patch_count, 0);
+
+  // Step 1: form-factor hit lists (geometry only) and direct irradiance per bin.
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
+    enable_flush_denormals();
+    std::vector<uint32_t> keys;
+    for (size_t i = range.begin(); i != range.end(); ++i) {
+      const Patch& patch = patches[i];
+      if (patch.degenerate) {  // no area: it is never hit and leaves no radiance
+        if (options.progress) options.progress->advance();
+        continue;
+      }
+      uint64_t rays = 0;
+
+      Rng ff_rng(options.seed ^ kFormFactorSalt, i);
+      const Frame frame = Frame::from_normal(patch.normal);
+      keys.clear();
+      for (int r = 0; r < ff_rays; ++r) {
+        const Vec3 origin = patch.point(ff_rng) + patch.normal * eps;
+        const float u1 = ff_rng.uniform(), u2 = ff_rng.uniform();
+        const Vec3 dir = normalize(frame.to_world(sample_cosine_hemisphere(u1, u2)));
+        const PeriodicHit hit = scene.trace(origin, dir);
+        ++rays;
+        if (hit.end != TraceEnd::kHit) continue;  // escaped (or lost): nothing comes back along it
+        // The side hit is the one facing the ray's origin; from the mesh's own normal,
+        // so the convention cannot drift from the one that defines "front".
+        const uint32_t side = dot(patches[hit.triangle].normal, dir) < 0 ? 0u : 1u;
+        keys.push_back(2 * hit.triangle + side);
+      }
+      std::sort(keys.begin(), keys.end());
+      std::vector<Tally>& list = tallies[i];
+      for (size_t a = 0; a < keys.size();) {
+        size_t b = a;
+        while (b < keys.size() && keys[b] == keys[a]) ++b;
+        list.push_back({keys[a], static_cast<uint32_t>(b - a)});
+        a = b;
+      }
+      list.shrink_to_fit();
+
+      Rng vis_rng(options.seed ^ kVisibilitySalt, i);
+      for (size_t k = 0; k < bin_count; ++k) {
+        const Vec3 w = light_dirs[k];
+        const float cos_nw = dot(patch.normal, w);
+        if (cos_nw == 0) continue;  // edge-on: no irradiance on either side
+        const float offset = cos_nw > 0 ? eps : -eps;
+        int escaped = 0;
+        for (int r = 0; r < vis_rays; ++r)
+          if (scene.escapes(patch.point(vis_rng) + patch.normal * offset, w)) ++escaped;
+        rays += uint64_t(vis_rays);
+        const double v = double(escaped) / double(vis_rays);
+        // Binomial variance of the visible fraction, unbiased from the sample.
+        const double v_var = vis_rays > 1 ? v * (1 - v) / double(vis_rays - 1) : 0.0;
+        irradiance[i * bin_count + k] = float(v * double(cos_nw));
+        irradiance_var[i * bin_count + k] = float(v_var * double(cos_nw) * double(cos_nw));
+      }
+      patch_rays[i] = rays;
+      if (options.progress) options.progress->advance();
+    }
+  });
+
+  // Step 2: one bounce. For bin k, a ray of i that hit side s of j brings back
+  // B = (s lit ? rho_j : tau_j) |E_j|; E'_i is the mean over i's rays.
+  Interreflection result;
+  result.values.assign(patch_count * bin_count * 3, 0.0f);
+  result.std_error.assign(patch_count * bin_count * 3, 0.0f);
+  const double inv_rays = 1.0 / double(ff_rays);
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
+    // Per bin and channel, over i's rays: sum of B, sum of B^2, visibility variance.
+    std::vector<double> sum, sum_sq, vis_var;
+    for (size_t i = range.begin(); i != range.end(); ++i) {
+      const Patch& patch = patches[i];
+      const std::vector<Tally>& list = tallies[i];
+      if (patch.degenerate || list.empty()) continue;
+      sum.assign(bin_count * 3, 0.0);
+      sum_sq.assign(bin_count * 3, 0.0);
+      vis_var.assign(bin_count * 3, 0.0);
+      for (size_t t = 0; t < list.size();) {
+        const uint32_t j = list[t].key / 2;
+        double front_hits = 0, back_hits = 0;  // keys are sorted: j's (at most two) tallies are adjacent
+        for (; t < list.size() && list[t].key / 2 == j; ++t)
+          (list[t].key % 2 == 0 ? front_hits : back_hits) += double(list[t].count);
+        const Patch& other = patches[j];
+        const float* e_row = irradiance.data() + size_t(j) * bin_count;
+        const float* e_var_row = irradiance_var.data() + size_t(j) * bin_count;
+        for (size_t k = 0; k < bin_count; ++k) {
+          const float e = e_row[k];
+          if (e == 0) continue;
+          const double lit_hits = e > 0 ? front_hits : back_hits, unlit_hits = e > 0 ? back_hits : front_hits;
+          const double abs_e = double(std::fabs(e)), e_var = double(e_var_row[k]);
+          for (int c = 0; c < 3; ++c) {
+            const double rho = double(other.reflectance[c]), tau = double(other.transmittance[c]);
+            const double b_lit = rho * abs_e, b_unlit = tau * abs_e;
+            sum[k * 3 + size_t(c)] += lit_hits * b_lit + unlit_hits * b_unlit;
+            sum_sq[k * 3 + size_t(c)] += lit_hits * b_lit * b_lit + unlit_hits * b_unlit * b_unlit;
+            // Both sides of j share V_j's error, so its coefficient sums theirs.
+            const double coeff = (lit_hits * rho + unlit_hits * tau) * inv_rays;
+            vis_var[k * 3 + size_t(c)] += coeff * coeff * e_var;
+          }
+        }
+      }
+      for (size_t k = 0; k < bin_count; ++k) {
+        for (int c = 0; c < 3; ++c) {
+          const size_t at = k * 3 + size_t(c);
+          const double mean = sum[at] * inv_rays;
+          const double ray_var = std::max(0.0, sum_sq[at] * inv_rays - mean * mean);
+          const double mean_var = ray_var / double(std::max(1, ff_rays - 1));
+          const double scale = double(patch.reflectance[c]) / kPiD;
+          result.values[i * bin_count * 3 + at] = float(scale * mean);
+          result.std_error[i * bin_count * 3 + at] = float(scale * std::sqrt(mean_var + vis_var[at]));
+        }
+      }
+    }
+  });
+
+  result.rays = std::accumulate(patch_rays.begin(), patch_rays.end(), uint64_t(0));
+  double error_sum = 0;
+  for (const float se : result.std_error) error_sum += double(se);
+  result.mean_std_error = result.std_error.empty() ? 0.0 : error_sum / double(result.std_error.size());
+  return result;
+}
+
+}  // namespace loom::bake

@@ -1,0 +1,92 @@
+// loom-bake: bakes a periodic texture sample (OBJ/PLY mesh or OpenVDB level set)
+// into a BTF pack.
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+
+#include "baker/bake.h"
+#include "common/stats.h"
+
+namespace {
+
+using loom::bake::BakeOptions;
+
+int fail(const std::string& message) {
+  std::fprintf(stderr, "loom-bake: %s\n", message.c_str());
+  return 1;
+}
+
+bool parse_rgb(const std::vector<float>& v, std::optional<loom::Rgb>& out) {
+  if (v.empty()) return true;
+  if (v.size() != 3) return false;
+  out = loom::Rgb(v[0], v[1], v[2]);
+  return true;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  BakeOptions opt;
+  std::string sample, output, stats_path;
+  std::vector<float> reflectance, transmittance, z_range;
+  CLI::App app{
+      "loom-bake: turns a modeled periodic texture sample into a BTF pack (BRDF/BTDF/transparency\n"
+      "pyramids, self-shadow maps, F_i inter-reflection, micro-geometry), simulated over the infinite\n"
+      "periodic tiling. The sample lives in tile units: x,y in [0,1) repeating, z the height, macro\n"
+      "plane z = 0, +z the front.\n"
+      "Example: loom-bake assets/samples/wicker.obj -o wicker.btfpack --stats wicker.bake.json"};
+  app.add_option("sample", sample, "Sample: .obj (+.mtl: Kd reflectance, Tf transmittance), .ply, or .vdb level set")
+      ->required();
+  app.add_option("-o,--output", output, "Output pack (.btfpack), written atomically")->required();
+  app.add_option("--levels", opt.levels, fmt::format("Pyramid levels L (1..{}; level l has 2^l x 2^l cells)", loom::bake::kMaxBakeLevels));
+  app.add_option("--bins", opt.bins_per_axis, fmt::format("Bins per axis N (1..{}; N^2 bins a hemisphere)", loom::bake::kMaxBakeBins));
+  app.add_option("--samples", opt.samples, "Rays per finest cell and incident bin (1..1048576)");
+  app.add_option("--bounces", opt.bounces, "Most interactions per path (1..1000; Russian roulette after 3)");
+  app.add_option("--seed", opt.seed, "Random seed (the same seed gives the same pack on any thread count)");
+  app.add_option("--threads", opt.threads, "Worker threads (0 = all cores, at most 1024)");
+  app.add_option("--microfacets", opt.prepare.target_micro_patches,
+                 "Target micro-patch count for shadow maps and F_i (8..1048576)");
+  app.add_option("--shadow-rays", opt.shadow_rays_per_bin, "Rays per micro-patch and bin for shadow maps (1..4096)");
+  app.add_option("--form-factor-rays", opt.form_factor_rays, "Rays per micro-patch for F_i form factors");
+  app.add_option("--vdb-grid", opt.vdb_grid, "Grid to read from a .vdb (default: the first level set)");
+  app.add_option("--reflectance", reflectance, "Override every material's reflectance: R G B in [0,1]")->expected(3);
+  app.add_option("--transmittance", transmittance, "Override every material's diffuse transmittance: R G B")->expected(3);
+  app.add_option("--z-range", z_range, "Slab z_min z_max (tile units; must contain the geometry)")->expected(2);
+  app.add_option("--seam-tolerance", opt.prepare.seam_tolerance, "Largest seam mismatch accepted (tile units)");
+  app.add_flag("--allow-seam-mismatch", opt.prepare.allow_seam_mismatch, "Bake even when the seams do not match");
+  app.add_flag("--has-holes", opt.prepare.has_holes, "The sample is a zero-thickness sheet with holes");
+  app.add_flag("--no-remesh", [&opt](int64_t) { opt.prepare.remesh = false; },
+               "Keep the sample's own triangles as micro-patches");
+  app.add_option("--stats", stats_path, "Write rays, rays per second, time per table, memory, errors as JSON");
+  bool quiet = false;
+  app.add_flag("-q,--quiet", quiet, "No progress bars");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  opt.progress = !quiet;
+  if (!parse_rgb(reflectance, opt.reflectance_override) || !parse_rgb(transmittance, opt.transmittance_override))
+    return fail("--reflectance and --transmittance take three numbers");
+  if (z_range.size() == 2) {
+    opt.prepare.z_min = z_range[0];
+    opt.prepare.z_max = z_range[1];
+  }
+
+  loom::Stats stats;
+  if (loom::Status s = loom::bake::bake(sample, output, opt, stats); !s) return fail(s.message());
+  if (!stats_path.empty())
+    if (loom::Status s = stats.write(stats_path); !s) return fail(s.message());
+  const auto& j = stats.json();
+  std::printf("loom-bake: wrote %s\n", output.c_str());
+  std::printf("loom-bake: %d levels, %dx%d bins, %llu micro-patches, %.2f s, %.1f M rays (%.2f M rays/s), peak %.0f MiB\n",
+              opt.levels, opt.bins_per_axis, opt.bins_per_axis,
+              static_cast<unsigned long long>(j["prepare"]["micro_patches"].get<uint64_t>()),
+              j["time"]["total_s"].get<double>(), j["rays"]["total"].get<double>() * 1e-6,
+              j["rays_per_second"].get<double>() * 1e-6,
+              double(j["memory"]["peak_rss_bytes"].get<uint64_t>()) / (1024.0 * 1024.0));
+  return 0;
+}
