@@ -335,7 +335,7 @@ void Goniophotometer::run_item(uint64_t item, ItemTally& result) const {
 
     for (;;) {
       const PeriodicHit hit = scene_.trace(origin, dir);
-      ++tally.segments;
+      tally.segments += hit.queries;
       if (hit.end == TraceEnd::kExitFront || hit.end == TraceEnd::kExitBack) {
         const bool incident_side = hit.end == incident_exit;
         if (interactions == 0) {

@@ -55,8 +55,8 @@ struct BsdfTables {
   std::array<std::vector<std::vector<float>>, 2> brdf, btdf;
   // [side][level]: [2^l, 2^l, B]
   std::array<std::vector<std::vector<float>>, 2> transparency;
-  // Path segments traced: PeriodicScene::trace calls (each may cross several
-  // tile cells, i.e. make several Embree queries).
+  // Embree queries made (PeriodicHit::queries summed: a path segment that
+  // crosses several tile cells makes one query per cell).
   uint64_t rays = 0;
   uint64_t paths = 0;            // primary rays: 2 sides * cells * B * samples
   uint64_t lost_paths = 0;       // paths the tracer lost (grazing along the slab); absorbed

@@ -129,7 +129,7 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
         const float u1 = ff_rng.uniform(), u2 = ff_rng.uniform();
         const Vec3 dir = normalize(frame.to_world(sample_cosine_hemisphere(u1, u2)));
         const PeriodicHit hit = scene.trace(origin, dir);
-        ++rays;
+        rays += hit.queries;
         if (hit.end != TraceEnd::kHit) continue;  // escaped (or lost): nothing comes back along it
         // The side hit is the one facing the ray's origin; from the mesh's own normal,
         // so the convention cannot drift from the one that defines "front".

@@ -58,7 +58,7 @@ struct Interreflection {
   // form-factor rays' estimates plus the binomial error of the visibilities
   // V_j, treated as independent.
   std::vector<float> std_error;
-  uint64_t rays = 0;              // rays traced (PeriodicScene::trace/escapes calls)
+  uint64_t rays = 0;              // Embree queries for form factors, plus visibility rays (escapes calls)
   double mean_std_error = 0;      // mean of std_error over all entries
 };
 

@@ -47,6 +47,7 @@ PeriodicHit PeriodicScene::trace(Vec3 origin, Vec3 dir) const {
     const float t_cell = std::max(0.0f, std::min({tx, ty, tz}));
     // A hair past the cell boundary so faces lying on it are never missed.
     const Hit hit = rays_->intersect(Ray{o, dir, 0.0f, t_cell * (1.0f + 1e-6f) + 1e-7f});
+    ++result.queries;
     if (hit.valid()) {
       result.end = TraceEnd::kHit;
       result.triangle = hit.prim_id;

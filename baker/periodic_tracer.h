@@ -31,6 +31,7 @@ struct PeriodicHit {
   Vec3 point;                      // hit point, x and y wrapped into [0,1) (kHit only)
   Vec3 normal;                     // unit geometric normal (v1-v0)x(v2-v0) of the triangle
   float distance = 0;              // length travelled along the ray (tile units, unit direction)
+  uint32_t queries = 0;            // Embree queries made (one per cell the ray crossed)
 };
 
 class PeriodicScene {

@@ -105,4 +105,4 @@ BENCHMARK(BM_PathTracer)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 
-BENCHMARK_MAIN();
+

@@ -280,7 +280,9 @@ TEST(GonioFlatTile, LambertianIsAlbedoOverPiEverywhere) {
   EXPECT_EQ(tables->truncated_paths, 0u);
   EXPECT_EQ(tables->lost_paths, 0u);
   EXPECT_EQ(tables->paths, uint64_t(2) * 16 * 16 * 1024);
-  EXPECT_EQ(tables->rays, 2 * tables->paths);
+  // Two segments a path, each one Embree query per tile cell it crosses.
+  EXPECT_GE(tables->rays, 2 * tables->paths);
+  EXPECT_LT(tables->rays, 8 * tables->paths);
   // The summary names every table.
   for (const char* key : {"brdf_front", "btdf_front", "transparency_front", "albedo_front", "brdf_back",
                           "btdf_back", "transparency_back", "albedo_back"})
