@@ -61,7 +61,12 @@ std::string RayDevice::first_error() const {
 
 RayScene::RayScene(std::shared_ptr<RayDevice> device) : device_(std::move(device)) {
   scene_ = rtcNewScene(device_of(device_->native()));
-  if (scene_) rtcSetSceneBuildQuality(scene_of(scene_), RTC_BUILD_QUALITY_HIGH);
+  if (scene_) {
+    rtcSetSceneBuildQuality(scene_of(scene_), RTC_BUILD_QUALITY_HIGH);
+    // Watertight traversal: no ray slips through an edge two triangles share
+    // (matters for closed samples and light leaks at junctions).
+    rtcSetSceneFlags(scene_of(scene_), RTC_SCENE_FLAG_ROBUST);
+  }
 }
 
 RayScene::~RayScene() {
