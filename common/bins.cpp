@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "common/check.h"
+#include "common/sampling.h"
 
 namespace loom {
 namespace {
@@ -13,36 +14,11 @@ namespace {
 // z = 1, i.e. r resolved to only ~2.4e-4), and a direction sampled inside a bin
 // must land back in that bin.
 
-struct Vec2d {
-  double x, y;
-};
+using Vec2d = Point2<double>;
 
-// Shirley–Chiu concentric map [-1,1]^2 -> unit disk, the same map as
-// concentric_square_to_disk in sampling.h.
-Vec2d square_to_disk(double a, double b) {
-  if (a == 0 && b == 0) return {0, 0};
-  double r, phi;
-  if (std::fabs(a) > std::fabs(b)) {
-    r = a;
-    phi = (kPiD / 4) * (b / a);
-  } else {
-    r = b;
-    phi = kPiD / 2 - (kPiD / 4) * (a / b);
-  }
-  return {r * std::cos(phi), r * std::sin(phi)};
-}
-
-// Inverse of square_to_disk.
-Vec2d disk_to_square(double x, double y) {
-  const double r = std::sqrt(x * x + y * y);
-  if (r == 0) return {0, 0};
-  if (std::fabs(x) > std::fabs(y)) {
-    const double a = std::copysign(r, x);
-    return {a, a * (4 / kPiD) * std::atan(y / x)};
-  }
-  const double b = std::copysign(r, y);
-  return {b * (4 / kPiD) * std::atan(x / y), b};
-}
+// The concentric map in double (common/sampling.h): the bin tables are exact.
+Vec2d square_to_disk(double a, double b) { return concentric_square_to_disk<double>(a, b); }
+Vec2d disk_to_square(double x, double y) { return concentric_disk_to_square<double>(x, y); }
 
 // Front-hemisphere direction of the square point (s,t) in [0,1]^2.
 Vec3 square_to_hemisphere_d(double s, double t) {

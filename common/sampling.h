@@ -3,36 +3,56 @@
 #pragma once
 
 #include <cmath>
+#include <numbers>
 
 #include "common/math.h"
 
 namespace loom {
 
+// A point of the plane in scalar type T (float for rendering, double for the
+// exact bin tables).
+template <typename T>
+struct Point2 {
+  T x = 0, y = 0;
+};
+
 // Shirley–Chiu concentric map from [-1,1]^2 to the unit disk (area preserving up to
 // the constant pi/4).
-inline Vec2 concentric_square_to_disk(float a, float b) {
+template <typename T>
+Point2<T> concentric_square_to_disk(T a, T b) {
   if (a == 0 && b == 0) return {0, 0};
-  float r, phi;
+  const T quarter_pi = T(std::numbers::pi) / 4;
+  T r, phi;
   if (std::fabs(a) > std::fabs(b)) {
     r = a;
-    phi = (kPi / 4) * (b / a);
+    phi = quarter_pi * (b / a);
   } else {
     r = b;
-    phi = kPi / 2 - (kPi / 4) * (a / b);
+    phi = 2 * quarter_pi - quarter_pi * (a / b);
   }
   return {r * std::cos(phi), r * std::sin(phi)};
 }
+inline Vec2 concentric_square_to_disk(float a, float b) {
+  const Point2<float> p = concentric_square_to_disk<float>(a, b);
+  return {p.x, p.y};
+}
 
 // Inverse of concentric_square_to_disk.
-inline Vec2 concentric_disk_to_square(float x, float y) {
-  const float r = std::sqrt(x * x + y * y);
+template <typename T>
+Point2<T> concentric_disk_to_square(T x, T y) {
+  const T r = std::sqrt(x * x + y * y);
   if (r == 0) return {0, 0};
+  const T four_over_pi = 4 / T(std::numbers::pi);
   if (std::fabs(x) > std::fabs(y)) {
-    const float a = std::copysign(r, x);
-    return {a, a * (4 / kPi) * std::atan(y / x)};
+    const T a = std::copysign(r, x);
+    return {a, a * four_over_pi * std::atan(y / x)};
   }
-  const float b = std::copysign(r, y);
-  return {b * (4 / kPi) * std::atan(x / y), b};
+  const T b = std::copysign(r, y);
+  return {b * four_over_pi * std::atan(x / y), b};
+}
+inline Vec2 concentric_disk_to_square(float x, float y) {
+  const Point2<float> p = concentric_disk_to_square<float>(x, y);
+  return {p.x, p.y};
 }
 
 // Cosine-weighted hemisphere direction from u in [0,1)^2; pdf = cos(theta)/pi.

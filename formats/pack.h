@@ -367,6 +367,7 @@ class PackReader {
   explicit PackReader(std::unique_ptr<Impl> impl);
   const Impl& impl() const;
   Result<std::span<const std::byte>> typed_bytes(BlobKind kind, int level, DType dtype) const;
+  Result<BsdfTableView> bsdf_table(BlobKind kind, int level) const;
 
   std::unique_ptr<Impl> impl_;
 };

@@ -436,8 +436,8 @@ Result<std::span<const uint64_t>> PackReader::u64s(BlobKind kind, int level) con
   return as_typed<uint64_t>(typed_bytes(kind, level, DType::kU64));
 }
 
-Result<BsdfTableView> PackReader::brdf(Side incident_side, int level) const {
-  auto data = floats(brdf_kind(incident_side), level);
+Result<BsdfTableView> PackReader::bsdf_table(BlobKind kind, int level) const {
+  auto data = floats(kind, level);
   if (!data) return data.status();
   BsdfTableView view;
   view.data_ = *data;
@@ -446,14 +446,12 @@ Result<BsdfTableView> PackReader::brdf(Side incident_side, int level) const {
   return view;
 }
 
+Result<BsdfTableView> PackReader::brdf(Side incident_side, int level) const {
+  return bsdf_table(brdf_kind(incident_side), level);
+}
+
 Result<BsdfTableView> PackReader::btdf(Side incident_side, int level) const {
-  auto data = floats(btdf_kind(incident_side), level);
-  if (!data) return data.status();
-  BsdfTableView view;
-  view.data_ = *data;
-  view.cells_ = 1 << level;
-  view.bins_ = header().bins_per_axis * header().bins_per_axis;
-  return view;
+  return bsdf_table(btdf_kind(incident_side), level);
 }
 
 Result<TransparencyView> PackReader::transparency(Side incident_side, int level) const {
