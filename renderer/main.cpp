@@ -9,6 +9,8 @@
 #include "common/image.h"
 #include "common/stats.h"
 #include "formats/scene.h"
+#include "common/mesh.h"
+#include "renderer/explicit_scene.h"
 #include "renderer/path_tracer.h"
 #include "renderer/render_scene.h"
 
@@ -20,6 +22,7 @@ struct Options {
   std::string method = "path";
   std::string preview;
   std::string stats;
+  std::string export_explicit;
   int spp = 16;
   uint64_t seed = 1;
   int threads = 0;
@@ -43,8 +46,18 @@ int run(const Options& opt) {
   if (!scene) return fail(scene.message());
   stats.set("time/load_s", phase.seconds());
 
+  if (!opt.export_explicit.empty()) {
+    auto mesh = render::build_explicit_mesh(*scene);
+    if (!mesh) return fail(mesh.message());
+    if (Status s = write_obj(opt.export_explicit, *mesh); !s) return fail(s.message());
+    std::printf("loom-render: wrote the explicit scene (%zu triangles, %zu materials) to %s\n", mesh->triangle_count(),
+                mesh->materials.size(), opt.export_explicit.c_str());
+    if (opt.output.empty()) return 0;
+  }
+  if (opt.output.empty()) return fail("nothing to do: give -o OUT.exr (or --export-explicit OUT.obj)");
+
   phase.reset();
-  auto geometry = render::RenderScene::build(*scene, "--method path (the explicit form of textured scenes arrives with the radiosity issue)");
+  auto geometry = render::RenderScene::build(*scene);
   if (!geometry) return fail(geometry.message());
   stats.set("time/build_s", phase.seconds());
   stats.set("scene/triangles", geometry->triangles().size());
@@ -93,8 +106,12 @@ int main(int argc, char** argv) {
       "loom-render: renders a Loom scene (JSON) to a linear-radiance OpenEXR image.\n"
       "Example: loom-render assets/scenes/cornell_box.json -o cornell.exr --spp 64 --preview cornell.png"};
   app.add_option("scene", opt.scene, "Scene file (JSON; see docs/scene-format.md)")->required();
-  app.add_option("-o,--output", opt.output, "Output EXR (linear radiance, written atomically)")->required();
-  app.add_option("--method", opt.method, "Rendering method: path (the unbiased reference path tracer)")
+  app.add_option("-o,--output", opt.output, "Output EXR (linear radiance, written atomically)");
+  app.add_option("--export-explicit", opt.export_explicit,
+                 "Write the explicit scene (textured quads replaced by their tiled micro-geometry) as OBJ+MTL");
+  app.add_option("--method", opt.method,
+                 "Rendering method: path (the unbiased reference path tracer; textured quads are drawn in their "
+                 "explicit form)")
       ->check(CLI::IsMember({"path"}));
   app.add_option("--spp", opt.spp, "Samples per pixel (1..1048576)")->check(CLI::Range(1, loom::render::kMaxSpp));
   app.add_option("--seed", opt.seed, "Random seed; the same seed gives the same image on any thread count");

@@ -55,41 +55,54 @@ class PathIntegrator {
           result += beta * tri.emission * power_heuristic(bsdf_pdf_prev, light_pdf);
         }
       }
-      if (tri.albedo.is_black()) break;
+      if (tri.albedo.is_black() && tri.transmittance.is_black()) break;
 
       const Vec3 p = ray.origin + ray.dir * hit.t;
       const Vec3 n = cos_front >= 0 ? tri.normal : -tri.normal;  // two-sided: face the viewer
-      const Vec3 origin = offset_origin(p, n, scene_.scale());
-      const Rgb brdf = tri.albedo * kInvPi;
+      // Lambertian reflection (rho/pi) on the viewer's side, diffuse transmission
+      // (tau/pi) through thin sheets to the other; a lobe is picked by its mean.
+      const float rho_mean = tri.albedo.mean(), tau_mean = tri.transmittance.mean();
+      const float p_reflect = tau_mean > 0 ? rho_mean / (rho_mean + tau_mean) : 1.0f;
 
       // Next-event estimation.
       if (scene_.has_emitters()) {
         const float u_pick = rng.uniform();
         const float u1 = rng.uniform(), u2 = rng.uniform();
         const EmitterSample light = scene_.sample_emitter(u_pick, u1, u2);
-        Vec3 to_light = light.point - origin;
+        const bool light_in_front = dot(n, light.point - p) > 0;
+        const Vec3 side = light_in_front ? n : -n;
+        const Vec3 origin = offset_origin(p, side, scene_.scale());
+        const Vec3 to_light = light.point - origin;
         const float dist2 = dot(to_light, to_light);
         const float dist = std::sqrt(dist2);
         const Vec3 wi = to_light / dist;
-        const float cos_surface = dot(n, wi);
+        const float cos_surface = dot(side, wi);
         const float cos_light = -dot(light.normal, wi);
-        if (cos_surface > 0 && cos_light > 0 && dist2 > 0) {
+        const Rgb f = (light_in_front ? tri.albedo : tri.transmittance) * kInvPi;
+        const float lobe_pdf = light_in_front ? p_reflect : 1.0f - p_reflect;
+        if (cos_surface > 0 && cos_light > 0 && dist2 > 0 && lobe_pdf > 0) {
           Ray shadow{origin, to_light, 0.0f, 1.0f - 1e-4f};
           ++counters.shadow_rays;
           if (!scene_.rays().occluded(shadow)) {
             const float light_pdf = light.pdf_area * dist2 / cos_light;
-            const float weight = power_heuristic(light_pdf, cos_surface * kInvPi);
-            result += beta * brdf * light.radiance * (cos_surface * weight / light_pdf);
+            const float weight = power_heuristic(light_pdf, lobe_pdf * cos_surface * kInvPi);
+            result += beta * f * light.radiance * (cos_surface * weight / light_pdf);
           }
         }
       }
 
-      // Continue by cosine-weighted sampling: f cos / pdf = albedo.
+      // Continue by cosine-weighted sampling of the chosen lobe: f cos / pdf = rho / p_reflect
+      // (or tau / (1 - p_reflect)).
+      bool reflect = true;
+      if (p_reflect < 1.0f) reflect = rng.uniform() < p_reflect;
+      const Vec3 side = reflect ? n : -n;
+      const Vec3 origin = offset_origin(p, side, scene_.scale());
       const Vec3 local = sample_cosine_hemisphere(rng.uniform(), rng.uniform());
-      const Vec3 wi = Frame::from_normal(n).to_world(local);
-      bsdf_pdf_prev = cosine_hemisphere_pdf(local.z);
+      const Vec3 wi = Frame::from_normal(side).to_world(local);
+      const float lobe_pdf = reflect ? p_reflect : 1.0f - p_reflect;
+      bsdf_pdf_prev = lobe_pdf * cosine_hemisphere_pdf(local.z);
       if (!(bsdf_pdf_prev > 0)) break;
-      beta *= tri.albedo;
+      beta *= (reflect ? tri.albedo : tri.transmittance) * (1.0f / lobe_pdf);
       if (depth + 1 >= options_.rr_start_depth) {
         const float survive = std::min(0.95f, beta.max_component());
         if (rng.uniform() >= survive) break;

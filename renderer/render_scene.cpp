@@ -3,14 +3,15 @@
 #include <algorithm>
 
 #include "common/mesh.h"
+#include "renderer/explicit_scene.h"
 #include "common/sampling.h"
 
 namespace loom::render {
 
 namespace {
 
-void add_triangle(std::vector<Vec3>& positions, std::vector<uint32_t>& indices,
-                  std::vector<Triangle>& tris, Vec3 a, Vec3 b, Vec3 c, Rgb albedo, Rgb emission) {
+void add_triangle(std::vector<Vec3>& positions, std::vector<uint32_t>& indices, std::vector<Triangle>& tris,
+                  Vec3 a, Vec3 b, Vec3 c, const MeshMaterial& material) {
   Triangle t;
   t.p0 = a;
   t.e1 = b - a;
@@ -19,8 +20,9 @@ void add_triangle(std::vector<Vec3>& positions, std::vector<uint32_t>& indices,
   t.area = 0.5f * length(n);
   if (!(t.area > 0)) return;  // degenerate: no area, never hit, never sampled
   t.normal = n / (2 * t.area);
-  t.albedo = albedo;
-  t.emission = emission;
+  t.albedo = material.reflectance;
+  t.transmittance = material.transmittance;
+  t.emission = material.emission;
   const auto base = static_cast<uint32_t>(positions.size());
   positions.insert(positions.end(), {a, b, c});
   indices.insert(indices.end(), {base, base + 1, base + 2});
@@ -29,37 +31,19 @@ void add_triangle(std::vector<Vec3>& positions, std::vector<uint32_t>& indices,
 
 }  // namespace
 
-Result<RenderScene> RenderScene::build(const Scene& scene, const char* what) {
+Result<RenderScene> RenderScene::build(const Scene& scene) {
+  auto mesh = build_explicit_mesh(scene);
+  if (!mesh) return mesh.status();
   RenderScene rs;
   std::vector<Vec3> positions;
   std::vector<uint32_t> indices;
-  for (const SceneObject& obj : scene.objects) {
-    if (obj.texture >= 0)
-      return error("{}: {}: textured quads are not yet supported by {}", scene.path.string(), obj.location, what);
-    if (obj.type == ObjectType::kQuad) {
-      const SceneMaterial& m = scene.materials[size_t(obj.material)];
-      const auto& v = obj.vertices;
-      add_triangle(positions, indices, rs.triangles_, v[0], v[1], v[2], m.albedo, m.emission);
-      add_triangle(positions, indices, rs.triangles_, v[0], v[2], v[3], m.albedo, m.emission);
-    } else {
-      auto mesh = load_mesh(obj.file);
-      if (!mesh) return error("{}: {}: {}", scene.path.string(), obj.location, mesh.message());
-      for (size_t t = 0; t < mesh->triangle_count(); ++t) {
-        Rgb albedo, emission;
-        if (obj.material >= 0) {
-          albedo = scene.materials[size_t(obj.material)].albedo;
-          emission = scene.materials[size_t(obj.material)].emission;
-        } else {
-          const MeshMaterial& mm = mesh->materials[mesh->face_materials[t]];
-          albedo = mm.reflectance;
-          emission = mm.emission;
-        }
-        add_triangle(positions, indices, rs.triangles_, mesh->positions[mesh->indices[3 * t]],
-                     mesh->positions[mesh->indices[3 * t + 1]], mesh->positions[mesh->indices[3 * t + 2]],
-                     albedo, emission);
-      }
-    }
-  }
+  positions.reserve(mesh->indices.size());
+  indices.reserve(mesh->indices.size());
+  rs.triangles_.reserve(mesh->triangle_count());
+  for (size_t t = 0; t < mesh->triangle_count(); ++t)
+    add_triangle(positions, indices, rs.triangles_, mesh->positions[mesh->indices[3 * t]],
+                 mesh->positions[mesh->indices[3 * t + 1]], mesh->positions[mesh->indices[3 * t + 2]],
+                 mesh->materials[mesh->face_materials[t]]);
   if (rs.triangles_.empty()) return error("{}: the scene has no surfaces to render", scene.path.string());
 
   Vec3 lo = positions[0], hi = positions[0];

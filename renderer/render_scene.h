@@ -2,8 +2,9 @@
 // an Embree scene over them, and the emitters with a power-proportional sampling
 // distribution for next-event estimation.
 //
-// Plain surfaces are two-sided Lambertian reflectors; emission is one-sided on
-// the front (a quad's front is (v1-v0)x(v3-v0); a mesh triangle's, its winding).
+// Plain surfaces are two-sided Lambertian reflectors (micro-materials may also
+// transmit diffusely); emission is one-sided on the front (a quad's front is
+// (v1-v0)x(v3-v0); a mesh triangle's, its winding).
 #pragma once
 
 #include <memory>
@@ -20,8 +21,9 @@ struct Triangle {
   Vec3 p0, e1, e2;   // p0 and edges p1-p0, p2-p0
   Vec3 normal;       // unit front normal, e1 x e2 normalized
   float area = 0;
-  Rgb albedo;
-  Rgb emission;      // radiance leaving the front
+  Rgb albedo;         // Lambertian reflectance (both sides)
+  Rgb transmittance;  // diffuse transmittance of thin sheets (micro-materials)
+  Rgb emission;       // radiance leaving the front
 };
 
 struct EmitterSample {
@@ -33,9 +35,9 @@ struct EmitterSample {
 
 class RenderScene {
  public:
-  // Builds geometry for every object; meshes are loaded from disk. Textured quads
-  // are refused for now (`what` names the method that refuses them).
-  static Result<RenderScene> build(const Scene& scene, const char* what);
+  // Builds the explicit form of the scene (renderer/explicit_scene.h: textured
+  // quads become their tiled micro-geometry); meshes are loaded, packs opened.
+  static Result<RenderScene> build(const Scene& scene);
 
   const std::vector<Triangle>& triangles() const { return triangles_; }
   const RayScene& rays() const { return *rays_; }

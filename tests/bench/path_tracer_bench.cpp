@@ -32,7 +32,7 @@ const Fixture& cornell() {
       std::fprintf(stderr, "%s\n", scene.message().c_str());
       std::exit(1);
     }
-    auto geometry = render::RenderScene::build(*scene, "bench");
+    auto geometry = render::RenderScene::build(*scene);
     if (!geometry) {
       std::fprintf(stderr, "%s\n", geometry.message().c_str());
       std::exit(1);

@@ -6,7 +6,9 @@
 
 #include <fmt/format.h>
 
+#include "formats/pack.h"
 #include "formats/scene.h"
+#include "renderer/explicit_scene.h"
 #include "renderer/path_tracer.h"
 #include "renderer/render_scene.h"
 
@@ -25,7 +27,7 @@ struct Rendered {
 };
 
 Rendered render(const Scene& scene, int spp, uint64_t seed, int threads = 0, bool stratify = true) {
-  auto rs = RenderScene::build(scene, "test");
+  auto rs = RenderScene::build(scene);
   EXPECT_TRUE(rs.is_ok()) << rs.message();
   PathTracerOptions options;
   options.spp = spp;
@@ -182,22 +184,107 @@ TEST(PathTracer, StratifiedErrorFallsAtLeastAsFast) {
   EXPECT_LT(mse_slope(true, {4, 16, 64, 256}, 16384), -0.9);
 }
 
-TEST(RenderScene, TexturedQuadsAreRefusedClearly) {
-  // A textured quad parses (its pack exists) but the path tracer cannot draw it yet.
-  const std::string pack = std::string(LOOM_SOURCE_DIR) + "/assets/scenes/cube.obj";  // any existing file
+// A pack whose micro-geometry is a flat square at z = 0 of reflectance `albedo`
+// and diffuse transmittance `transmittance` (tables zero: the path tracer uses
+// only the micro-geometry).
+std::string write_flat_tile_pack(const std::string& name, float albedo, float transmittance = 0.0f) {
+  const std::string path = ::testing::TempDir() + "/" + name + ".btfpack";
+  PackHeader header;
+  header.bins_per_axis = 1;
+  header.levels = 1;
+  header.micro_patch_count = header.triangle_count = 2;
+  header.vertex_count = 4;
+  header.material_count = 1;
+  header.z_min = -1e-4f;
+  header.z_max = 1e-4f;
+  static std::vector<float> bsdf(3, 0.0f), transparency(1, 0.0f), fi(2 * 2 * 3, 0.0f);
+  static std::vector<uint64_t> shadow(2, ~uint64_t(0));
+  static const std::vector<float> vertices{0, 0, 0, 1, 0, 0, 1, 1, 0, 0, 1, 0};
+  static const std::vector<uint32_t> triangles{0, 1, 2, 0, 2, 3}, face_materials{0, 0};
+  static std::vector<float> materials;
+  materials = {albedo, albedo, albedo, transmittance, transmittance, transmittance};
+  PackWriter writer(header);
+  for (Side side : {Side::kFront, Side::kBack}) {
+    EXPECT_TRUE(writer.add(brdf_kind(side), 0, std::span<const float>(bsdf)).is_ok());
+    EXPECT_TRUE(writer.add(btdf_kind(side), 0, std::span<const float>(bsdf)).is_ok());
+    EXPECT_TRUE(writer.add(transparency_kind(side), 0, std::span<const float>(transparency)).is_ok());
+  }
+  EXPECT_TRUE(writer.add(BlobKind::kShadowMaps, 0, std::span<const uint64_t>(shadow)).is_ok());
+  EXPECT_TRUE(writer.add(BlobKind::kInterreflection, 0, std::span<const float>(fi)).is_ok());
+  EXPECT_TRUE(writer.add(BlobKind::kVertices, 0, std::span<const float>(vertices)).is_ok());
+  EXPECT_TRUE(writer.add(BlobKind::kTriangles, 0, std::span<const uint32_t>(triangles)).is_ok());
+  EXPECT_TRUE(writer.add(BlobKind::kTriangleMaterials, 0, std::span<const uint32_t>(face_materials)).is_ok());
+  EXPECT_TRUE(writer.add(BlobKind::kMaterials, 0, std::span<const float>(materials)).is_ok());
+  const Status written = writer.write(path);
+  EXPECT_TRUE(written.is_ok()) << written.message();
+  return path;
+}
+
+std::string lamp_over_floor(const std::string& floor_object, const std::string& textures) {
+  return fmt::format(R"({{
+    "camera": {{"eye": [3, 0.8, 0], "look_at": [0, 0, 0], "fov_y_deg": 0.05, "width": 1, "height": 1}},
+    "materials": {{"floor": {{"albedo": [0.6, 0.6, 0.6]}}, "lamp": {{"albedo": [0, 0, 0], "emission": [5, 5, 5]}}}},
+    "textures": {{{}}},
+    "objects": [ {},
+      {{"type": "quad", "material": "lamp", "vertices": [[-0.5,1,-0.5],[0.5,1,-0.5],[0.5,1,0.5],[-0.5,1,0.5]]}} ]}})",
+                     textures, floor_object);
+}
+
+// The explicit form of a textured quad is its tiled micro-geometry: a flat tile
+// of albedo a, tiled 4 x 4 over the floor, renders the analytic a L F.
+TEST(ExplicitScene, FlatTileTextureRendersLikeThePlainFloor) {
+  const std::string pack = write_flat_tile_pack("flat_tile_06", 0.6f);
+  const std::string text = lamp_over_floor(
+      R"({"type": "quad", "texture": "paint", "repeat": [4, 4], "vertices": [[-50,0,-50],[-50,0,50],[50,0,50],[50,0,-50]]})",
+      "\"paint\": {\"pack\": \"" + pack + "\"}");
+  const Scene scene = parse_or_die(text);
+  auto mesh = build_explicit_mesh(scene);
+  ASSERT_TRUE(mesh.is_ok()) << mesh.message();
+  EXPECT_EQ(mesh->triangle_count(), 4u * 4u * 2u + 2u);
+  const Rendered r = render(scene, 40000, 3);
+  const double expected = 0.6 * 5.0 * parallel_rectangle_form_factor(0.5, 0.5, 1.0);
+  const double sigma = std::sqrt(double(r.variance.at(0, 0)[0]));
+  EXPECT_NEAR(r.image.at(0, 0)[0], expected, 4.5 * sigma + 1e-3 * expected);
+}
+
+// Thin sheets transmit diffusely: a large sheet (reflectance 0, transmittance t)
+// at height 0.5 under a square lamp at height 1, seen from below at the point
+// under the lamp's centre, has radiance t * L * F (F: point-to-rectangle form
+// factor at distance 0.5), and nothing else reaches it.
+TEST(ExplicitScene, ThinSheetTransmitsDiffusely) {
+  const float t = 0.7f;
+  const std::string pack = write_flat_tile_pack("sheet_tau07", 0.0f, t);
+  const std::string text = fmt::format(R"({{
+    "camera": {{"eye": [3, 0.2, 0], "look_at": [0, 0.5, 0], "fov_y_deg": 0.05, "width": 1, "height": 1}},
+    "materials": {{"lamp": {{"albedo": [0, 0, 0], "emission": [5, 5, 5]}}}},
+    "textures": {{"sheet": {{"pack": "{}"}}}},
+    "objects": [
+      {{"type": "quad", "texture": "sheet", "repeat": [8, 8], "vertices": [[-50,0.5,-50],[-50,0.5,50],[50,0.5,50],[50,0.5,-50]]}},
+      {{"type": "quad", "material": "lamp", "vertices": [[-0.5,1,-0.5],[0.5,1,-0.5],[0.5,1,0.5],[-0.5,1,0.5]]}} ]}})",
+                                       pack);
+  const Scene scene = parse_or_die(text);
+  const Rendered r = render(scene, 40000, 5);
+  const double expected = double(t) * 5.0 * parallel_rectangle_form_factor(0.5, 0.5, 0.5);
+  const double sigma = std::sqrt(double(r.variance.at(0, 0)[0]));
+  EXPECT_NEAR(r.image.at(0, 0)[0], expected, 4.5 * sigma + 1e-3 * expected) << "sigma " << sigma;
+  EXPECT_LT(sigma, 0.01 * expected);
+}
+
+TEST(ExplicitScene, TexturedQuadWithBadPackNamesIt) {
+  const std::string not_a_pack = std::string(LOOM_SOURCE_DIR) + "/assets/scenes/cube.obj";
   const std::string text = fmt::format(R"({{
     "camera": {{"eye": [0, 0, 5], "look_at": [0, 0, 0]}},
     "textures": {{"wicker": {{"pack": "{}"}}}},
     "objects": [{{"type": "quad", "texture": "wicker", "repeat": [2, 2], "vertices": [[0,0,0],[1,0,0],[1,1,0],[0,1,0]]}}]
-  }})", pack);
+  }})", not_a_pack);
   auto scene = parse_scene(text, "textured.json", ".");
   ASSERT_TRUE(scene.is_ok()) << scene.message();
   scene->path = "textured.json";
-  auto rs = RenderScene::build(*scene, "the path tracer");
+  auto rs = RenderScene::build(*scene);
   ASSERT_FALSE(rs.is_ok());
   EXPECT_NE(rs.message().find("textured.json"), std::string::npos) << rs.message();
   EXPECT_NE(rs.message().find("/objects/0"), std::string::npos) << rs.message();
-  EXPECT_NE(rs.message().find("not yet supported"), std::string::npos) << rs.message();
+  EXPECT_NE(rs.message().find("cube.obj"), std::string::npos) << rs.message();
 }
 
 }  // namespace

@@ -1,0 +1,121 @@
+#include "renderer/explicit_scene.h"
+
+#include <cmath>
+#include <map>
+
+#include "formats/pack.h"
+
+namespace loom::render {
+
+namespace {
+
+Vec3 bilerp(const std::array<Vec3, 4>& q, float u, float v) {
+  return q[0] * ((1 - u) * (1 - v)) + q[1] * (u * (1 - v)) + q[2] * (u * v) + q[3] * ((1 - u) * v);
+}
+
+// A texture's micro-geometry, read from its pack.
+struct MicroGeometry {
+  std::vector<Vec3> vertices;
+  std::vector<uint32_t> triangles;
+  std::vector<uint32_t> materials;  // per triangle, offset into the explicit mesh's materials
+};
+
+Result<MicroGeometry> read_micro_geometry(const SceneTexture& texture, Mesh& out) {
+  auto pack = PackReader::open(texture.pack);
+  if (!pack) return pack.status();
+  if (pack->header().triangle_count == 0)
+    return error("{}: the pack has no micro-geometry, so it has no explicit form", texture.pack.string());
+  auto vertices = pack->floats(BlobKind::kVertices);
+  if (!vertices) return vertices.status();
+  auto triangles = pack->u32s(BlobKind::kTriangles);
+  if (!triangles) return triangles.status();
+  auto face_materials = pack->u32s(BlobKind::kTriangleMaterials);
+  if (!face_materials) return face_materials.status();
+  auto materials = pack->floats(BlobKind::kMaterials);
+  if (!materials) return materials.status();
+  // Index ranges were checked with the checksums on first use.
+  MicroGeometry g;
+  for (size_t i = 0; i + 2 < vertices->size(); i += 3) g.vertices.emplace_back((*vertices)[i], (*vertices)[i + 1], (*vertices)[i + 2]);
+  g.triangles.assign(triangles->begin(), triangles->end());
+  const auto base = static_cast<uint32_t>(out.materials.size());
+  const size_t material_count = materials->size() / kPackMaterialFloats;
+  for (size_t m = 0; m < material_count; ++m) {
+    const float* f = materials->data() + m * kPackMaterialFloats;
+    MeshMaterial mat;
+    mat.name = texture.name + "/" + std::to_string(m);
+    mat.reflectance = Rgb(f[0], f[1], f[2]);
+    mat.transmittance = Rgb(f[3], f[4], f[5]);
+    out.materials.push_back(mat);
+  }
+  for (uint32_t fm : *face_materials) g.materials.push_back(base + fm);
+  return g;
+}
+
+void append_triangle(Mesh& mesh, Vec3 a, Vec3 b, Vec3 c, uint32_t material) {
+  const auto base = static_cast<uint32_t>(mesh.positions.size());
+  mesh.positions.insert(mesh.positions.end(), {a, b, c});
+  mesh.indices.insert(mesh.indices.end(), {base, base + 1, base + 2});
+  mesh.face_materials.push_back(material);
+}
+
+}  // namespace
+
+Result<Mesh> build_explicit_mesh(const Scene& scene) {
+  Mesh out;
+  const std::string source = scene.path.empty() ? std::string("scene") : scene.path.string();
+  for (const SceneMaterial& m : scene.materials) {
+    MeshMaterial mat;
+    mat.name = m.name;
+    mat.reflectance = m.albedo;
+    mat.emission = m.emission;
+    out.materials.push_back(mat);
+  }
+  std::map<int, MicroGeometry> micro;  // by texture index, read once however often it is used
+  for (const SceneObject& obj : scene.objects) {
+    if (obj.type == ObjectType::kMesh) {
+      auto mesh = load_mesh(obj.file);
+      if (!mesh) return error("{}: {}: {}", source, obj.location, mesh.message());
+      const auto base = static_cast<uint32_t>(out.materials.size());
+      if (obj.material < 0) out.materials.insert(out.materials.end(), mesh->materials.begin(), mesh->materials.end());
+      for (size_t t = 0; t < mesh->triangle_count(); ++t) {
+        const uint32_t material = obj.material >= 0 ? uint32_t(obj.material) : base + mesh->face_materials[t];
+        append_triangle(out, mesh->positions[mesh->indices[3 * t]], mesh->positions[mesh->indices[3 * t + 1]],
+                        mesh->positions[mesh->indices[3 * t + 2]], material);
+      }
+    } else if (obj.texture < 0) {
+      const auto& v = obj.vertices;
+      append_triangle(out, v[0], v[1], v[2], uint32_t(obj.material));
+      append_triangle(out, v[0], v[2], v[3], uint32_t(obj.material));
+    } else {
+      auto it = micro.find(obj.texture);
+      if (it == micro.end()) {
+        auto g = read_micro_geometry(scene.textures[size_t(obj.texture)], out);
+        if (!g) return error("{}: {}: {}", source, obj.location, g.message());
+        it = micro.emplace(obj.texture, std::move(g).value()).first;
+      }
+      const MicroGeometry& g = it->second;
+      const size_t tiles = size_t(obj.repeat_m) * size_t(obj.repeat_n);
+      if (out.triangle_count() + tiles * (g.triangles.size() / 3) > kMaxExplicitTriangles)
+        return error("{}: {}: the explicit form would have more than {} triangles ({} tiles of {})", source,
+                     obj.location, kMaxExplicitTriangles, tiles, g.triangles.size() / 3);
+      const auto& q = obj.vertices;
+      const Vec3 normal = normalize(cross(q[1] - q[0], q[3] - q[0]));
+      const float tile_size = std::sqrt(length(q[1] - q[0]) / float(obj.repeat_m) * length(q[3] - q[0]) / float(obj.repeat_n));
+      std::vector<Vec3> placed(g.vertices.size());
+      for (int j = 0; j < obj.repeat_n; ++j)
+        for (int i = 0; i < obj.repeat_m; ++i) {
+          for (size_t k = 0; k < g.vertices.size(); ++k) {
+            const Vec3 t = g.vertices[k];
+            placed[k] = bilerp(q, (float(i) + t.x) / float(obj.repeat_m), (float(j) + t.y) / float(obj.repeat_n)) +
+                        normal * (t.z * tile_size);
+          }
+          for (size_t f = 0; f + 2 < g.triangles.size(); f += 3)
+            append_triangle(out, placed[g.triangles[f]], placed[g.triangles[f + 1]], placed[g.triangles[f + 2]],
+                            g.materials[f / 3]);
+        }
+    }
+  }
+  return out;
+}
+
+}  // namespace loom::render
