@@ -1,4 +1,5 @@
-// The reference: an unbiased path tracer on plain (untextured) scenes.
+// The reference: an unbiased path tracer on explicit scenes (textured quads drawn
+// as their tiled micro-geometry, see renderer/explicit_scene.h).
 //
 // Next-event estimation on emissive surfaces combined with cosine-weighted BSDF
 // sampling by multiple importance sampling (power heuristic), Russian roulette
