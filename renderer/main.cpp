@@ -12,6 +12,7 @@
 #include "common/mesh.h"
 #include "renderer/explicit_scene.h"
 #include "renderer/path_tracer.h"
+#include "renderer/radiosity.h"
 #include "renderer/render_scene.h"
 
 namespace {
@@ -24,6 +25,8 @@ struct Options {
   std::string stats;
   std::string export_explicit;
   int spp = 16;
+  double eps = 1e-3;
+  int iterations = 100;
   uint64_t seed = 1;
   int threads = 0;
   int width = 0, height = 0;
@@ -62,15 +65,34 @@ int run(const Options& opt) {
   stats.set("time/build_s", phase.seconds());
   stats.set("scene/triangles", geometry->triangles().size());
 
-  render::PathTracerOptions pt;
-  pt.spp = opt.spp;
-  pt.seed = opt.seed;
-  pt.threads = opt.threads;
-  pt.width = opt.width;
-  pt.height = opt.height;
-  pt.progress = !opt.quiet;
-  auto image = render::render_path(*geometry, scene->camera, pt, stats);
-  if (!image) return fail(fmt::format("{}: {}", opt.scene, image.message()));
+  Result<Image> image = Image();
+  if (opt.method == "radiosity") {
+    render::RadiosityOptions ro;
+    ro.eps = opt.eps;
+    ro.iterations = opt.iterations;
+    ro.seed = opt.seed;
+    ro.threads = opt.threads;
+    auto solution = render::solve_radiosity(*scene, *geometry, ro, stats);
+    if (!solution) return fail(solution.message());
+    phase.reset();
+    const int width = opt.width > 0 ? opt.width : scene->camera.width;
+    const int height = opt.height > 0 ? opt.height : scene->camera.height;
+    image = render::render_radiosity_preview(*solution, *geometry, scene->camera, width, height);
+    stats.set("time/preview_s", phase.seconds());
+    std::printf("loom-render: radiosity: %zu patches, %zu links, %d iterations (last change %.2g), %.2f s\n",
+                solution->patch_count(), solution->link_count, solution->iterations, solution->max_change,
+                solution->solve_seconds);
+  } else {
+    render::PathTracerOptions pt;
+    pt.spp = opt.spp;
+    pt.seed = opt.seed;
+    pt.threads = opt.threads;
+    pt.width = opt.width;
+    pt.height = opt.height;
+    pt.progress = !opt.quiet;
+    image = render::render_path(*geometry, scene->camera, pt, stats);
+    if (!image) return fail(fmt::format("{}: {}", opt.scene, image.message()));
+  }
 
   phase.reset();
   if (Status s = write_exr(opt.output, *image, opt.half ? ExrPixelType::kHalf : ExrPixelType::kFloat); !s)
@@ -87,6 +109,11 @@ int run(const Options& opt) {
   if (!opt.stats.empty())
     if (Status s = stats.write(opt.stats); !s) return fail(s.message());
 
+  if (opt.method != "path") {
+    std::printf("loom-render: wrote %s (%dx%d radiosity preview) in %.2f s\n", opt.output.c_str(), image->width(),
+                image->height(), total.seconds());
+    return 0;
+  }
   const auto& j = stats.json();
   const double rays = j["rays"]["total"].get<double>();
   const double render_s = j["time"]["render_s"].get<double>();
@@ -111,8 +138,14 @@ int main(int argc, char** argv) {
                  "Write the explicit scene (textured quads replaced by their tiled micro-geometry) as OBJ+MTL");
   app.add_option("--method", opt.method,
                  "Rendering method: path (the unbiased reference path tracer; textured quads are drawn in their "
-                 "explicit form)")
-      ->check(CLI::IsMember({"path"}));
+                 "explicit form) or radiosity (hierarchical radiosity of plain quad scenes, written as a direct "
+                 "view of the solution)")
+      ->check(CLI::IsMember({"path", "radiosity"}));
+  app.add_option("--eps", opt.eps,
+                 "Radiosity: BFA refinement bound, relative to the scene's emitted power (e.g. 1e-3 .. 1e-5)")
+      ->check(CLI::Range(1e-9, 1.0));
+  app.add_option("--iterations", opt.iterations, "Radiosity: most gathering sweeps (1..10000)")
+      ->check(CLI::Range(1, 10000));
   app.add_option("--spp", opt.spp, "Samples per pixel (1..1048576)")->check(CLI::Range(1, loom::render::kMaxSpp));
   app.add_option("--seed", opt.seed, "Random seed; the same seed gives the same image on any thread count");
   app.add_option("--threads", opt.threads, "Worker threads (0 = all cores, at most 1024)")
