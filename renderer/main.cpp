@@ -109,16 +109,16 @@ int run(const Options& opt) {
   if (!opt.stats.empty())
     if (Status s = stats.write(opt.stats); !s) return fail(s.message());
 
+  std::printf("loom-render: wrote %s%s%s\n", opt.output.c_str(), opt.preview.empty() ? "" : " and ",
+              opt.preview.c_str());
   if (opt.method != "path") {
-    std::printf("loom-render: wrote %s (%dx%d radiosity preview) in %.2f s\n", opt.output.c_str(), image->width(),
+    std::printf("loom-render: %dx%d direct view of the radiosity solution, %.2f s total\n", image->width(),
                 image->height(), total.seconds());
     return 0;
   }
   const auto& j = stats.json();
   const double rays = j["rays"]["total"].get<double>();
   const double render_s = j["time"]["render_s"].get<double>();
-  std::printf("loom-render: wrote %s%s%s\n", opt.output.c_str(), opt.preview.empty() ? "" : " and ",
-              opt.preview.c_str());
   std::printf("loom-render: %dx%d, %d spp, %.2f s render (%.2f s total), %.1f M rays, %.2f M rays/s, peak %.0f MiB\n",
               image->width(), image->height(), opt.spp, render_s, total.seconds(), rays * 1e-6,
               render_s > 0 ? rays * 1e-6 / render_s : 0.0, double(peak_resident_bytes()) / (1024.0 * 1024.0));
