@@ -8,6 +8,7 @@
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
+#include "common/mesh.h"
 #include "common/rng.h"
 #include "renderer/camera.h"
 
@@ -25,6 +26,43 @@ Vec3 bilerp_dv(const std::array<Vec3, 4>& q, float u) { return (q[3] - q[0]) * (
 
 float quad_area(const std::array<Vec3, 4>& q) {
   return 0.5f * (length(cross(q[1] - q[0], q[2] - q[0])) + length(cross(q[2] - q[0], q[3] - q[0])));
+}
+
+// A mesh triangle (p0, p1, p2) is the degenerate bilinear patch (p0, p1, p2, p2):
+// P(u, v) = p0 + u (1 - v) e1 + v e2, which covers the triangle once, with area
+// density |e1 x e2| (1 - v). Its quadtree cells are trapezoids (triangles in the
+// row at v = 1), planar and convex, so quad_area of their corners is exact.
+// Fraction of a triangle patch's area in the band [va, vb] (of the whole v range).
+float triangle_band_fraction(float va, float vb) {
+  const float a = 1 - va, b = 1 - vb;
+  return a * a - b * b;
+}
+
+// Where, and with what share of the node's area, a node's quadrant q ((u, v)
+// order as the children) sits: quadrant centres and 1/4 each on a quad root; on a
+// triangle root the area centroid of the trapezoid in v, and its true area share.
+struct Quadrant {
+  float u, v, weight;
+};
+Quadrant quadrant_of(const Node& n, int q) {
+  const float h = 0.5f * n.size;
+  const float u = n.u0 + (float(q & 1) + 0.5f) * h;
+  if (!n.triangle) return {u, n.v0 + (float(q >> 1) + 0.5f) * h, 0.25f};
+  const float va = n.v0 + float(q >> 1) * h, vb = va + h;
+  const float a = 1 - va, b = 1 - vb;
+  const float band = a * a - b * b;  // > 0 for h > 0
+  const float v = 1 - (2.0f / 3.0f) * (a * a * a - b * b * b) / band;
+  const float whole = triangle_band_fraction(n.v0, n.v0 + n.size);
+  return {u, std::clamp(v, va, vb), 0.5f * band / whole};
+}
+
+// A uniform point (by area) of node `n` in its root's (u, v), from two uniforms.
+Vec2 uniform_uv(const Node& n, float r1, float r2) {
+  const float u = n.u0 + r1 * n.size;
+  if (!n.triangle) return {u, n.v0 + r2 * n.size};
+  const float a = 1 - n.v0, b = 1 - (n.v0 + n.size);
+  const float w = std::sqrt(b * b + r2 * (a * a - b * b));
+  return {u, std::clamp(1 - w, n.v0, n.v0 + n.size)};
 }
 
 // A transfer from emitter node `emitter` to the node that holds the link:
@@ -69,6 +107,7 @@ class Solver {
     c.u0 = parent.u0 + float(i) * c.size;
     c.v0 = parent.v0 + float(j) * c.size;
     init_geometry(c, root_corners);
+    c.triangle = parent.triangle;
     c.albedo = parent.albedo;
     c.emitted_exitance = parent.emitted_exitance;
     c.exitance = parent.exitance;  // the parent's estimate, until the first push-pull
@@ -113,11 +152,13 @@ class Solver {
     link.emitter = emitter;
     const std::array<Vec3, 4>& rq = nodes_[r.root].corners;
     const std::array<Vec3, 4>& eq = nodes_[e.root].corners;
-    const float disk_area = 0.25f * e.area;
     for (int ri = 0; ri < 4; ++ri) {
-      const Vec3 x = bilerp(rq, r.u0 + (float(ri & 1) + 0.5f) * 0.5f * r.size, r.v0 + (float(ri >> 1) + 0.5f) * 0.5f * r.size);
+      const Quadrant rqd = quadrant_of(r, ri);
+      const Vec3 x = bilerp(rq, rqd.u, rqd.v);
       for (int ei = 0; ei < 4; ++ei) {
-        const Vec3 y = bilerp(eq, e.u0 + (float(ei & 1) + 0.5f) * 0.5f * e.size, e.v0 + (float(ei >> 1) + 0.5f) * 0.5f * e.size);
+        const Quadrant eqd = quadrant_of(e, ei);
+        const float disk_area = eqd.weight * e.area;
+        const Vec3 y = bilerp(eq, eqd.u, eqd.v);
         const Vec3 d = y - x;
         const float r2 = dot(d, d);
         if (!(r2 > 0)) continue;
@@ -126,7 +167,7 @@ class Solver {
         const float cos_e = -dot(e.normal, d) * inv_r;
         if (cos_r == 0 || cos_e == 0) continue;
         const float value = disk_area * std::fabs(cos_r) * std::fabs(cos_e) / (kPi * r2 + disk_area);
-        link.transfer[cos_r > 0 ? 0 : 1][cos_e > 0 ? 0 : 1] += 0.25f * value;
+        link.transfer[cos_r > 0 ? 0 : 1][cos_e > 0 ? 0 : 1] += rqd.weight * value;
       }
     }
     if (link.is_zero() || options_.visibility_rays == 0) return link;
@@ -135,8 +176,12 @@ class Solver {
     Rng rng(options_.seed, (uint64_t(receiver) << 32) | emitter);
     int visible[2][2] = {{0, 0}, {0, 0}}, cast[2][2] = {{0, 0}, {0, 0}};
     for (int k = 0; k < options_.visibility_rays; ++k) {
-      const Vec3 x = bilerp(rq, r.u0 + rng.uniform() * r.size, r.v0 + rng.uniform() * r.size);
-      const Vec3 y = bilerp(eq, e.u0 + rng.uniform() * e.size, e.v0 + rng.uniform() * e.size);
+      const float r1 = rng.uniform(), r2 = rng.uniform();
+      const Vec2 xu = uniform_uv(r, r1, r2);
+      const float r3 = rng.uniform(), r4 = rng.uniform();
+      const Vec2 yu = uniform_uv(e, r3, r4);
+      const Vec3 x = bilerp(rq, xu.x, xu.y);
+      const Vec3 y = bilerp(eq, yu.x, yu.y);
       const Vec3 d = y - x;
       const int a = dot(r.normal, d) >= 0 ? 0 : 1;
       const int b = dot(e.normal, d) <= 0 ? 0 : 1;
@@ -334,28 +379,56 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RenderScene&
   Timer timer;
   RadiositySolution sol;
 
-  // Initial patches: the plain quads, in scene order.
+  // Initial patches: the plain quads and every mesh triangle, in scene order.
+  auto add_patch = [&](const std::array<Vec3, 4>& corners, bool triangle, Rgb albedo, Rgb emission) {
+    Node n;
+    n.corners = corners;
+    n.triangle = triangle;
+    n.area = quad_area(n.corners);
+    if (!(n.area > 0)) return;  // degenerate: no area, nothing to exchange
+    n.root = static_cast<uint32_t>(sol.nodes_.size());
+    n.albedo = albedo;
+    n.emitted_exitance = emission * kPi;
+    n.exitance = {n.emitted_exitance, Rgb()};
+    Solver::init_geometry(n, corners);
+    sol.nodes_.push_back(n);
+  };
   for (const SceneObject& obj : scene.objects) {
-    if (obj.type == ObjectType::kMesh)
-      return error("{}: {}: meshes are not yet supported by --method radiosity", source, obj.location);
+    if (obj.type == ObjectType::kMesh) {
+      if (obj.material >= 0 && size_t(obj.material) >= scene.materials.size())
+        return error("{}: {}: the mesh's material is out of range", source, obj.location);
+      auto mesh = load_mesh(obj.file);
+      if (!mesh) return error("{}: {}: {}", source, obj.location, mesh.message());
+      for (size_t t = 0; t < mesh->triangle_count(); ++t) {
+        Rgb albedo, emission;
+        if (obj.material >= 0) {
+          const SceneMaterial& m = scene.materials[size_t(obj.material)];
+          albedo = m.albedo;
+          emission = m.emission;
+        } else {
+          const MeshMaterial& m = mesh->materials[mesh->face_materials[t]];
+          if (m.transmittance.max_component() > 0)
+            return error("{}: {}: material '{}' of {} transmits light, which --method radiosity does not support yet",
+                         source, obj.location, m.name, obj.file.string());
+          albedo = m.reflectance;
+          emission = m.emission;
+        }
+        const Vec3 p0 = mesh->positions[mesh->indices[3 * t]];
+        const Vec3 p1 = mesh->positions[mesh->indices[3 * t + 1]];
+        const Vec3 p2 = mesh->positions[mesh->indices[3 * t + 2]];
+        add_patch({p0, p1, p2, p2}, true, albedo, emission);
+      }
+      continue;
+    }
     if (obj.texture >= 0)
       return error("{}: {}: textured quads are not yet supported by --method radiosity", source, obj.location);
     if (obj.material < 0 || size_t(obj.material) >= scene.materials.size())
       return error("{}: {}: a plain quad needs a material for --method radiosity", source, obj.location);
-    Node n;
-    n.corners = obj.vertices;
-    n.area = quad_area(n.corners);
-    if (!(n.area > 0)) continue;  // degenerate: no area, nothing to exchange
-    n.root = static_cast<uint32_t>(sol.nodes_.size());
     const SceneMaterial& m = scene.materials[size_t(obj.material)];
-    n.albedo = m.albedo;
-    n.emitted_exitance = m.emission * kPi;
-    n.exitance = {n.emitted_exitance, Rgb()};
-    Solver::init_geometry(n, obj.vertices);
-    sol.nodes_.push_back(n);
+    add_patch(obj.vertices, false, m.albedo, m.emission);
   }
   sol.patch_count_ = sol.nodes_.size();
-  if (sol.patch_count_ == 0) return error("{}: the scene has no quads for radiosity", source);
+  if (sol.patch_count_ == 0) return error("{}: the scene has no surfaces with area for radiosity", source);
 
   double total_power = 0;
   float max_emitted = 0;
@@ -393,7 +466,8 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RenderScene&
     if (sol.nodes_[n].first_child < 0) ++leaves;
   }
 
-  // Two triangles per patch for the preview's ray casts: prim_id / 2 is the patch.
+  // Two triangles per quad patch, one per triangle patch, for the preview's ray
+  // casts; prim_patch_ maps a primitive to its patch.
   auto device = RayDevice::create();
   if (!device) return device.status();
   sol.patch_rays_ = std::make_shared<RayScene>(*device);
@@ -402,8 +476,15 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RenderScene&
   for (size_t p = 0; p < sol.patch_count_; ++p) {
     const auto base = static_cast<uint32_t>(positions.size());
     const auto& q = sol.nodes_[p].corners;
-    positions.insert(positions.end(), {q[0], q[1], q[2], q[3]});
-    indices.insert(indices.end(), {base, base + 1, base + 2, base, base + 2, base + 3});
+    if (sol.nodes_[p].triangle) {
+      positions.insert(positions.end(), {q[0], q[1], q[2]});
+      indices.insert(indices.end(), {base, base + 1, base + 2});
+      sol.prim_patch_.push_back(uint32_t(p));
+    } else {
+      positions.insert(positions.end(), {q[0], q[1], q[2], q[3]});
+      indices.insert(indices.end(), {base, base + 1, base + 2, base, base + 2, base + 3});
+      sol.prim_patch_.insert(sol.prim_patch_.end(), {uint32_t(p), uint32_t(p)});
+    }
   }
   auto id = sol.patch_rays_->add_triangles(positions, indices);
   if (!id) return id.status();
@@ -460,9 +541,17 @@ Image render_radiosity_preview(const RadiositySolution& solution, const RenderSc
           const Ray ray = cam.ray(px, py);
           const Hit hit = solution.patch_rays_->intersect(ray);
           if (!hit.valid()) continue;
-          const uint32_t patch = hit.prim_id / 2;
-          const Vec3 p = ray.origin + ray.dir * hit.t;
-          const Vec2 uv = invert_bilinear(solution.nodes_[patch].corners, p);
+          const uint32_t patch = solution.prim_patch_[hit.prim_id];
+          Vec2 uv;
+          if (solution.nodes_[patch].triangle) {
+            // Barycentrics (b1, t) of p1, p2: P(u, v) = p0 + u (1 - v) e1 + v e2.
+            const float t = std::clamp(hit.v, 0.0f, 1.0f);
+            const float b1 = std::clamp(hit.u, 0.0f, 1.0f);
+            uv = {t < 1 ? std::clamp(b1 / (1 - t), 0.0f, 1.0f) : 0.0f, t};
+          } else {
+            const Vec3 p = ray.origin + ray.dir * hit.t;
+            uv = invert_bilinear(solution.nodes_[patch].corners, p);
+          }
           const auto& leaf = solution.nodes_[solution.leaf_at(patch, uv.x, uv.y)];
           const int side = dot(leaf.normal, ray.dir) < 0 ? 0 : 1;
           sum += leaf.exitance[size_t(side)] * kInvPi;

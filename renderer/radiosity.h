@@ -1,8 +1,14 @@
 // Hierarchical radiosity for plain scenes (DESIGN §6, paper §3), first slice:
-// untextured two-sided Lambertian quads, no clustering, no hemispheres.
+// untextured two-sided Lambertian quads and mesh triangles, no clustering, no
+// hemispheres.
 //
 // Every plain quad is one initial patch (its bilinear map P(u, v) over the four
-// corners); sub-patches split it by a quadtree at the bilinear midpoints. Each
+// corners), and so is every mesh triangle (p0, p1, p2), as the degenerate quad
+// (p0, p1, p2, p2): P(u, v) = p0 + u (1 - v) (p1 - p0) + v (p2 - p0), front
+// (p1 - p0) x (p2 - p0) as its winding, material from the scene's override or the
+// mesh file's own (transmitting mesh materials are refused). Sub-patches split a
+// patch by a quadtree at the bilinear midpoints; a triangle's cells are trapezoids
+// with their exact areas, and its transfers weight its quadrants by area. Each
 // (sub)patch holds two radiosities (exitance, W/m^2, radiance = B / pi), one per
 // side, as the path tracer's two-sided surfaces need: light arriving on a side is
 // reflected (albedo) back to that side only; emission leaves the front only.
@@ -11,7 +17,7 @@
 // jittered Embree shadow rays. Links are refined by a BFA oracle, the solution is
 // Jacobi gathering with push-pull after each sweep.
 //
-// Not yet: meshes (refused), textured quads (refused), clustering, final gathering.
+// Not yet: textured quads (refused), clustering, final gathering.
 #pragma once
 
 #include <array>
@@ -56,14 +62,16 @@ struct RadiosityLeaf {
   Rgb irradiance_front, irradiance_back;    // W/m^2 arriving on each side (all levels pushed down)
 };
 
-// The solved hierarchy. Node 0..patch_count()-1 are the initial patches, in the
-// order of the scene's plain quads.
+// The solved hierarchy. Node 0..patch_count()-1 are the initial patches, in scene
+// order: each plain quad, each mesh's triangles in file order (those without area
+// are left out).
 class RadiositySolution {
  public:
   struct Node {
     std::array<Vec3, 4> corners{};
     Vec3 normal;   // unit front normal at the centre
     float area = 0;
+    bool triangle = false;  // root is a mesh triangle (corners p0, p1, p2, p2)
     uint32_t root = 0;
     int depth = 0;
     float u0 = 0, v0 = 0, size = 1;
@@ -95,10 +103,12 @@ class RadiositySolution {
                                         int, int);
   std::vector<Node> nodes_;
   size_t patch_count_ = 0;
-  std::shared_ptr<RayScene> patch_rays_;   // two triangles per initial patch, for the preview
+  std::shared_ptr<RayScene> patch_rays_;   // the initial patches' triangles, for the preview
+  std::vector<uint32_t> prim_patch_;        // patch_rays_ primitive -> initial patch
 };
 
-// Solves the scene. Refuses meshes and textured quads with a Status. `render_scene`
+// Solves the scene. Refuses textured quads and transmitting mesh materials with
+// a Status; meshes are loaded here (errors name the file). `render_scene`
 // (built from the same scene) answers the visibility rays. Fills `stats` with
 // radiosity/{patches,nodes,leaves,links,iterations,max_change,shadow_rays} and time/radiosity_s.
 Result<RadiositySolution> solve_radiosity(const Scene& scene, const RenderScene& render_scene,

@@ -1,8 +1,10 @@
-// Hierarchical radiosity on plain scenes: the white furnace (analytic) and the
-// Cornell box against the reference path tracer.
+// Hierarchical radiosity on plain scenes: the white furnace (analytic, of quads and
+// of mesh triangles), the Cornell box and the simple room (quads, an OBJ cube and a
+// PLY column) against the reference path tracer.
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <fstream>
 #include <string>
 
 #include <fmt/format.h>
@@ -105,20 +107,111 @@ TEST(RadiosityFurnace, EveryPatchReachesLeOverOneMinusAlbedo) {
   EXPECT_LT(sol.iterations, 200);
 }
 
-TEST(RadiosityScene, RefusesMeshesWithAClearMessage) {
+// The furnace again, walls made of mesh triangles: an inward-facing OBJ cube (each
+// face a quad, fan-triangulated by the loader into two triangles, 12 patches) with
+// its MTL giving albedo a (Kd) and emission Le (Ke). Each triangle is a degenerate
+// bilinear patch, so this checks its exact cell areas, the area-weighted quadrants
+// of its transfers and its winding (front inward, emission front only).
+Scene mesh_furnace_scene(const std::string& stem, float albedo, float emission) {
+  const std::string dir = ::testing::TempDir();
+  {
+    std::ofstream obj(dir + "/" + stem + ".obj");
+    obj << "mtllib " << stem << ".mtl\n"
+        << "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n"
+        << "usemtl wall\n"
+        // The quad furnace's faces, same corner order: (v1-v0)x(v3-v0) points inward.
+        << "f 1 5 6 2\nf 4 3 7 8\nf 5 8 7 6\nf 1 2 3 4\nf 1 4 8 5\nf 2 6 7 3\n";
+    std::ofstream mtl(dir + "/" + stem + ".mtl");
+    mtl << "newmtl wall\nKd " << albedo << "\nKe " << emission << "\n";
+  }
+  const std::string text = R"({
+    "camera": {"eye": [0.5, 0.5, 0.5], "look_at": [0.9, 0.6, 0.7], "fov_y_deg": 120, "width": 8, "height": 8},
+    "objects": [{"type": "mesh", "file": ")" + stem + R"(.obj"}]})";
+  auto scene = parse_scene(text, "mesh_furnace.json", dir);
+  EXPECT_TRUE(scene.is_ok()) << scene.message();
+  return std::move(scene).value();
+}
+
+// A triangle's quadtree cells are sheared parallelograms and trapezoids (slivers
+// in the row at its collapsed corner), less compact than a square's, and the disk
+// approximation converges more slowly on them: at the quad furnace's eps = 2e-5 the
+// area-weighted sum error is -1.2% (against -0.25% on squares), at 5e-6 -0.74%.
+// The triangle furnace therefore runs at eps = 5e-6.
+RadiosityOptions mesh_furnace_options() {
+  RadiosityOptions o = furnace_options();
+  o.eps = 5e-6;
+  return o;
+}
+
+// As FormFactorsOfAClosedBoxSumToOne, on the triangle walls. The bound is what the
+// furnace below needs: |mean delta| * a / (1 - a) < 1% at a = 0.5, so |delta| < 1%.
+TEST(RadiosityMeshFurnace, FormFactorsOfATriangleBoxSumToOne) {
+  const float le = 1.0f;
+  const Scene scene = mesh_furnace_scene("furnace_a0", 0.0f, le);
+  auto rs = RenderScene::build(scene);
+  ASSERT_TRUE(rs.is_ok()) << rs.message();
+  const RadiositySolution sol = solve_or_die(scene, *rs, mesh_furnace_options());
+  ASSERT_EQ(sol.patch_count(), 12u);
+  double worst = 0, weighted = 0, area = 0;
+  for (const RadiosityLeaf& leaf : sol.leaves()) {
+    const double delta = double(leaf.irradiance_front.mean()) / (kPiD * double(le)) - 1.0;
+    worst = std::max(worst, std::fabs(delta));
+    weighted += delta * double(leaf.area);
+    area += double(leaf.area);
+    EXPECT_EQ(leaf.irradiance_back.max_component(), 0.0f) << "light reached the outside of the box";
+  }
+  // The leaves tile the six unit faces exactly.
+  EXPECT_NEAR(area, 6.0, 1e-4);
+  const double mean_delta = weighted / area;
+  std::printf("triangle form-factor sum: worst leaf error %.4g, area-weighted mean %.4g, %zu leaves, %zu links\n",
+              worst, mean_delta, sol.leaves().size(), sol.link_count);
+  EXPECT_LT(std::fabs(mean_delta), 0.01);
+}
+
+// As EveryPatchReachesLeOverOneMinusAlbedo: Le / (1 - a) within 1% on every
+// triangle (the test above bounds the sum error that this needs).
+TEST(RadiosityMeshFurnace, EveryTriangleReachesLeOverOneMinusAlbedo) {
+  const float albedo = 0.5f, le = 1.0f;
+  const Scene scene = mesh_furnace_scene("furnace_a05", albedo, le);
+  auto rs = RenderScene::build(scene);
+  ASSERT_TRUE(rs.is_ok()) << rs.message();
+  const RadiositySolution sol = solve_or_die(scene, *rs, mesh_furnace_options());
+  ASSERT_EQ(sol.patch_count(), 12u);
+  const double expected = double(le) / (1.0 - double(albedo));
+  double worst = 0;
+  for (size_t p = 0; p < sol.patch_count(); ++p) {
+    EXPECT_NEAR(double(sol.nodes()[p].area), 0.5, 1e-6) << "patch " << p;
+    const Rgb l = sol.patch_radiance(p, 0);
+    worst = std::max(worst, std::fabs(double(l.mean()) / expected - 1.0));
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(double(l[c]), expected, 0.01 * expected) << "patch " << p << " channel " << c;
+    EXPECT_EQ(sol.patch_radiance(p, 1).max_component(), 0.0f) << "patch " << p;
+  }
+  std::printf("triangle furnace: worst patch relative error %.4g after %d sweeps\n", worst, sol.iterations);
+  EXPECT_LT(sol.max_change, 1e-6);
+  EXPECT_LT(sol.iterations, 200);
+}
+
+// Radiosity has no transmission yet: a mesh material with Tf is refused, by name.
+TEST(RadiosityScene, RefusesTransmittingMeshMaterials) {
+  const std::string dir = ::testing::TempDir();
+  {
+    std::ofstream obj(dir + "/sheet.obj");
+    obj << "mtllib sheet.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl leaf\nf 1 2 3\n";
+    std::ofstream mtl(dir + "/sheet.mtl");
+    mtl << "newmtl leaf\nKd 0.3\nTf 0.4\n";
+  }
   const std::string text = R"({
     "camera": {"eye": [0, 0, 5], "look_at": [0, 0, 0]},
-    "materials": {"white": {"albedo": [0.5, 0.5, 0.5]}},
-    "objects": [{"type": "mesh", "file": "cube.obj", "material": "white"}]})";
-  auto scene = parse_scene(text, "mesh.json", std::string(LOOM_SOURCE_DIR) + "/assets/scenes");
+    "objects": [{"type": "mesh", "file": "sheet.obj"}]})";
+  auto scene = parse_scene(text, "sheet.json", dir);
   ASSERT_TRUE(scene.is_ok()) << scene.message();
   auto rs = RenderScene::build(*scene);
   ASSERT_TRUE(rs.is_ok()) << rs.message();
   Stats stats;
   auto sol = solve_radiosity(*scene, *rs, RadiosityOptions{}, stats);
   ASSERT_FALSE(sol.is_ok());
-  EXPECT_NE(sol.message().find("meshes are not yet supported by --method radiosity"), std::string::npos)
-      << sol.message();
+  EXPECT_NE(sol.message().find("'leaf'"), std::string::npos) << sol.message();
+  EXPECT_NE(sol.message().find("transmits light"), std::string::npos) << sol.message();
 }
 
 TEST(RadiosityScene, RefusesAbsurdOptions) {
@@ -193,6 +286,81 @@ TEST(RadiosityCornell, PreviewApproachesThePathTracerAsEpsFalls) {
   // `noise` (Gaussian per pixel). Allow 1.5% of the image mean beyond that for the
   // flat shading and the disk approximation at the finest eps.
   EXPECT_LT(previous, noise + 0.015);
+}
+
+
+// The simple room: seven quads, the OBJ cube (12 triangles, its MTL's "oak") and
+// the PLY column (12 triangles, the scene's "plaster") solve, every patch's
+// radiance is finite and non-negative, every lit face of the cube and the column
+// is lit, and the preview approaches the path tracer (32x24, 512 spp) as eps falls.
+TEST(RadiosityRoom, SimpleRoomWithMeshesSolvesAndMatchesThePathTracer) {
+  auto scene = load_scene(std::string(LOOM_SOURCE_DIR) + "/assets/scenes/simple_room.json");
+  ASSERT_TRUE(scene.is_ok()) << scene.message();
+  auto rs = RenderScene::build(*scene);
+  ASSERT_TRUE(rs.is_ok()) << rs.message();
+  RadiosityOptions o;
+  o.eps = 1e-5;
+  o.visibility_rays = 8;
+  Stats rstats;
+  auto sol = solve_radiosity(*scene, *rs, o, rstats);
+  ASSERT_TRUE(sol.is_ok()) << sol.message();
+  ASSERT_EQ(sol->patch_count(), 7u + 12u + 12u);
+  for (size_t p = 0; p < sol->patch_count(); ++p) {
+    const RadiositySolution::Node& n = sol->nodes()[p];
+    EXPECT_EQ(n.triangle, p >= 7) << "patch " << p;
+    for (int side = 0; side < 2; ++side) {
+      const Rgb l = sol->patch_radiance(p, side);
+      for (int c = 0; c < 3; ++c) EXPECT_TRUE(std::isfinite(l[c]) && l[c] >= 0) << "patch " << p << " side " << side;
+    }
+    // Mesh faces are outward (their winding); all but the bottoms (on the floor,
+    // front facing down) see the panel or the lit room.
+    if (p >= 7) {
+      EXPECT_EQ(n.emitted_exitance.max_component(), 0.0f) << "patch " << p;
+      if (n.normal.y > -0.5f) {
+        const Rgb l = sol->patch_radiance(p, 0);
+        EXPECT_GT(std::min({l.r, l.g, l.b}), 0.0f) << "patch " << p;
+      }
+    }
+  }
+  // The cube's faces take the MTL's oak, the column's the scene's plaster.
+  EXPECT_NEAR(sol->nodes()[7].albedo.r, 0.60f, 1e-6f);
+  EXPECT_NEAR(sol->nodes()[19].albedo.r, 0.75f, 1e-6f);
+
+  constexpr int kWidth = 32, kHeight = 24;
+  PathTracerOptions po;
+  po.spp = 512;
+  po.width = kWidth;
+  po.height = kHeight;
+  po.progress = false;
+  Image variance;
+  po.variance_out = &variance;
+  Stats stats;
+  auto ref = render_path(*rs, scene->camera, po, stats);
+  ASSERT_TRUE(ref.is_ok()) << ref.message();
+  double noise = 0, ref_sum = 0;
+  for (size_t i = 0; i < ref->pixels().size(); ++i) {
+    noise += std::sqrt(2.0 / kPiD * double(variance.pixels()[i].mean()));
+    ref_sum += double(ref->pixels()[i].mean());
+  }
+  noise /= ref_sum;
+  // A coarse solution first: the finer one must be closer (deterministic, as above).
+  RadiosityOptions coarse = o;
+  coarse.eps = 2e-4;
+  auto coarse_sol = solve_radiosity(*scene, *rs, coarse, rstats);
+  ASSERT_TRUE(coarse_sol.is_ok()) << coarse_sol.message();
+  const double coarse_err =
+      relative_mean_abs_error(render_radiosity_preview(*coarse_sol, *rs, scene->camera, kWidth, kHeight, 8), *ref);
+  const Image preview = render_radiosity_preview(*sol, *rs, scene->camera, kWidth, kHeight, 8);
+  const double err = relative_mean_abs_error(preview, *ref);
+  std::printf("simple room: %zu patches, %zu links, %zu leaves, %d sweeps, %.2f s, relative mean abs error %.4f "
+              "(eps 2e-4: %.4f; reference noise %.4f)\n",
+              sol->patch_count(), sol->link_count, sol->leaves().size(), sol->iterations, sol->solve_seconds, err,
+              coarse_err, noise);
+  EXPECT_LT(err, 0.95 * coarse_err);
+  // Measured: 0.078 at eps 2e-4, 0.043 at 1e-5, noise 0.020. Allow 3% of the image
+  // mean beyond the noise for flat shading of large leaves at 32x24 and the disk
+  // approximation (the Cornell box above needs 1.5% at eps 3e-5 and 32x32).
+  EXPECT_LT(err, noise + 0.03);
 }
 
 }  // namespace
