@@ -4,14 +4,11 @@
 #include <map>
 
 #include "formats/pack.h"
+#include "renderer/quad_map.h"
 
 namespace loom::render {
 
 namespace {
-
-Vec3 bilerp(const std::array<Vec3, 4>& q, float u, float v) {
-  return q[0] * ((1 - u) * (1 - v)) + q[1] * (u * (1 - v)) + q[2] * (u * v) + q[3] * ((1 - u) * v);
-}
 
 // A texture's micro-geometry, read from its pack.
 struct MicroGeometry {

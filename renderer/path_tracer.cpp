@@ -14,20 +14,13 @@
 #include "common/rng.h"
 #include "common/sampling.h"
 #include "renderer/camera.h"
+#include "renderer/ray_offset.h"
 
 namespace loom::render {
 
 namespace {
 
 constexpr int kTileSize = 16;
-
-// Moves a ray origin off the surface along the normal of the side it leaves from,
-// far enough to clear float error at this position and scene size.
-Vec3 offset_origin(Vec3 p, Vec3 side_normal, float scene_scale) {
-  const float magnitude = std::max({std::fabs(p.x), std::fabs(p.y), std::fabs(p.z)});
-  const float eps = std::max(1e-5f * scene_scale, 3e-6f * magnitude);
-  return p + side_normal * eps;
-}
 
 class PathIntegrator {
  public:
@@ -71,7 +64,7 @@ class PathIntegrator {
         const EmitterSample light = scene_.sample_emitter(u_pick, u1, u2);
         const bool light_in_front = dot(n, light.point - p) > 0;
         const Vec3 side = light_in_front ? n : -n;
-        const Vec3 origin = offset_origin(p, side, scene_.scale());
+        const Vec3 origin = offset_ray_origin(p, side, scene_.scale());
         const Vec3 to_light = light.point - origin;
         const float dist2 = dot(to_light, to_light);
         const float dist = std::sqrt(dist2);
@@ -96,7 +89,7 @@ class PathIntegrator {
       bool reflect = true;
       if (p_reflect < 1.0f) reflect = rng.uniform() < p_reflect;
       const Vec3 side = reflect ? n : -n;
-      const Vec3 origin = offset_origin(p, side, scene_.scale());
+      const Vec3 origin = offset_ray_origin(p, side, scene_.scale());
       const Vec3 local = sample_cosine_hemisphere(rng.uniform(), rng.uniform());
       const Vec3 wi = Frame::from_normal(side).to_world(local);
       const float lobe_pdf = reflect ? p_reflect : 1.0f - p_reflect;

@@ -11,6 +11,8 @@
 #include "common/mesh.h"
 #include "common/rng.h"
 #include "renderer/camera.h"
+#include "renderer/quad_map.h"
+#include "renderer/ray_offset.h"
 
 namespace loom::render {
 
@@ -18,11 +20,6 @@ namespace {
 
 using Node = RadiositySolution::Node;
 
-Vec3 bilerp(const std::array<Vec3, 4>& q, float u, float v) {
-  return q[0] * ((1 - u) * (1 - v)) + q[1] * (u * (1 - v)) + q[2] * (u * v) + q[3] * ((1 - u) * v);
-}
-Vec3 bilerp_du(const std::array<Vec3, 4>& q, float v) { return (q[1] - q[0]) * (1 - v) + (q[2] - q[3]) * v; }
-Vec3 bilerp_dv(const std::array<Vec3, 4>& q, float u) { return (q[3] - q[0]) * (1 - u) + (q[2] - q[1]) * u; }
 
 float quad_area(const std::array<Vec3, 4>& q) {
   return 0.5f * (length(cross(q[1] - q[0], q[2] - q[0])) + length(cross(q[2] - q[0], q[3] - q[0])));
@@ -84,12 +81,6 @@ struct Link {
 // Links between elements whose depths sum to less than this are refined on their
 // unoccluded transfer when no shadow ray gets through.
 constexpr int kCoarseDepth = 4;
-
-Vec3 offset_point(Vec3 p, Vec3 side_normal, float scene_scale) {
-  const float magnitude = std::max({std::fabs(p.x), std::fabs(p.y), std::fabs(p.z)});
-  const float eps = std::max(1e-5f * scene_scale, 3e-6f * magnitude);
-  return p + side_normal * eps;
-}
 
 class Solver {
  public:
@@ -186,8 +177,8 @@ class Solver {
       const int a = dot(r.normal, d) >= 0 ? 0 : 1;
       const int b = dot(e.normal, d) <= 0 ? 0 : 1;
       Ray ray;
-      ray.origin = offset_point(x, a == 0 ? r.normal : -r.normal, rs_.scale());
-      const Vec3 target = offset_point(y, b == 0 ? e.normal : -e.normal, rs_.scale());
+      ray.origin = offset_ray_origin(x, a == 0 ? r.normal : -r.normal, rs_.scale());
+      const Vec3 target = offset_ray_origin(y, b == 0 ? e.normal : -e.normal, rs_.scale());
       ray.dir = target - ray.origin;
       ray.tmin = 0;
       ray.tmax = 1.0f;

@@ -10,16 +10,13 @@
 #include "formats/scene.h"
 #include "renderer/explicit_scene.h"
 #include "renderer/path_tracer.h"
+#include "tests/unit/renderer/test_scenes.h"
 #include "renderer/render_scene.h"
 
 namespace loom::render {
 namespace {
 
-Scene parse_or_die(const std::string& text) {
-  auto scene = parse_scene(text, "test.json", ".");
-  EXPECT_TRUE(scene.is_ok()) << scene.message();
-  return std::move(scene).value();
-}
+using test::parse_or_die;
 
 struct Rendered {
   Image image;
@@ -44,20 +41,7 @@ Rendered render(const Scene& scene, int spp, uint64_t seed, int threads = 0, boo
   return out;
 }
 
-// A closed unit cube, inward-facing, every wall with albedo a emitting Le.
-std::string furnace_scene(float albedo, float emission, int size) {
-  return fmt::format(R"({{
-    "camera": {{"eye": [0.5, 0.5, 0.5], "look_at": [0.9, 0.6, 0.7], "fov_y_deg": 120, "width": {2}, "height": {2}}},
-    "materials": {{"wall": {{"albedo": [{0}, {0}, {0}], "emission": [{1}, {1}, {1}]}}}},
-    "objects": [
-      {{"type": "quad", "material": "wall", "vertices": [[0,0,0],[0,0,1],[1,0,1],[1,0,0]]}},
-      {{"type": "quad", "material": "wall", "vertices": [[0,1,0],[1,1,0],[1,1,1],[0,1,1]]}},
-      {{"type": "quad", "material": "wall", "vertices": [[0,0,1],[0,1,1],[1,1,1],[1,0,1]]}},
-      {{"type": "quad", "material": "wall", "vertices": [[0,0,0],[1,0,0],[1,1,0],[0,1,0]]}},
-      {{"type": "quad", "material": "wall", "vertices": [[0,0,0],[0,1,0],[0,1,1],[0,0,1]]}},
-      {{"type": "quad", "material": "wall", "vertices": [[1,0,0],[1,0,1],[1,1,1],[1,1,0]]}}
-    ]}})", albedo, emission, size);
-}
+using test::furnace_scene;
 
 // White furnace: every path's expected radiance is Le / (1 - a), in every pixel.
 // The tolerance is 4.5 standard errors of the image mean (pixels are independent),

@@ -11,32 +11,16 @@
 
 #include "formats/scene.h"
 #include "renderer/path_tracer.h"
+#include "tests/unit/renderer/test_scenes.h"
 #include "renderer/radiosity.h"
 #include "renderer/render_scene.h"
 
 namespace loom::render {
 namespace {
 
-Scene parse_or_die(const std::string& text) {
-  auto scene = parse_scene(text, "test.json", ".");
-  EXPECT_TRUE(scene.is_ok()) << scene.message();
-  return std::move(scene).value();
-}
+using test::parse_or_die;
 
-// A closed unit cube, inward-facing, every wall with albedo a emitting Le.
-std::string furnace_scene(float albedo, float emission) {
-  return fmt::format(R"({{
-    "camera": {{"eye": [0.5, 0.5, 0.5], "look_at": [0.9, 0.6, 0.7], "fov_y_deg": 120, "width": 8, "height": 8}},
-    "materials": {{"wall": {{"albedo": [{0}, {0}, {0}], "emission": [{1}, {1}, {1}]}}}},
-    "objects": [
-      {{"type": "quad", "material": "wall", "vertices": [[0,0,0],[0,0,1],[1,0,1],[1,0,0]]}},
-      {{"type": "quad", "material": "wall", "vertices": [[0,1,0],[1,1,0],[1,1,1],[0,1,1]]}},
-      {{"type": "quad", "material": "wall", "vertices": [[0,0,1],[0,1,1],[1,1,1],[1,0,1]]}},
-      {{"type": "quad", "material": "wall", "vertices": [[0,0,0],[1,0,0],[1,1,0],[0,1,0]]}},
-      {{"type": "quad", "material": "wall", "vertices": [[0,0,0],[0,1,0],[0,1,1],[0,0,1]]}},
-      {{"type": "quad", "material": "wall", "vertices": [[1,0,0],[1,0,1],[1,1,1],[1,1,0]]}}
-    ]}})", albedo, emission);
-}
+using test::furnace_scene;
 
 RadiositySolution solve_or_die(const Scene& scene, const RenderScene& rs, const RadiosityOptions& options) {
   Stats stats;
@@ -60,7 +44,7 @@ RadiosityOptions furnace_options() {
 // approximation's error delta_j in that sum directly.
 TEST(RadiosityFurnace, FormFactorsOfAClosedBoxSumToOne) {
   const float le = 1.0f;
-  const Scene scene = parse_or_die(furnace_scene(0.0f, le));
+  const Scene scene = parse_or_die(furnace_scene(0.0f, le, 8));
   auto rs = RenderScene::build(scene);
   ASSERT_TRUE(rs.is_ok()) << rs.message();
   const RadiositySolution sol = solve_or_die(scene, *rs, furnace_options());
@@ -89,7 +73,7 @@ TEST(RadiosityFurnace, FormFactorsOfAClosedBoxSumToOne) {
 // with albedo 0: the form-factor sums are at least as accurate as measured there.)
 TEST(RadiosityFurnace, EveryPatchReachesLeOverOneMinusAlbedo) {
   const float albedo = 0.5f, le = 1.0f;
-  const Scene scene = parse_or_die(furnace_scene(albedo, le));
+  const Scene scene = parse_or_die(furnace_scene(albedo, le, 8));
   auto rs = RenderScene::build(scene);
   ASSERT_TRUE(rs.is_ok()) << rs.message();
   const RadiositySolution sol = solve_or_die(scene, *rs, furnace_options());
@@ -215,7 +199,7 @@ TEST(RadiosityScene, RefusesTransmittingMeshMaterials) {
 }
 
 TEST(RadiosityScene, RefusesAbsurdOptions) {
-  const Scene scene = parse_or_die(furnace_scene(0.5f, 1.0f));
+  const Scene scene = parse_or_die(furnace_scene(0.5f, 1.0f, 8));
   auto rs = RenderScene::build(scene);
   ASSERT_TRUE(rs.is_ok()) << rs.message();
   Stats stats;
