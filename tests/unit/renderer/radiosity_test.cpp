@@ -224,6 +224,35 @@ double relative_mean_abs_error(const Image& img, const Image& ref) {
   return err / sum;
 }
 
+// A path-traced reference and its own noise in the measure of
+// relative_mean_abs_error: E|noise| ~ sqrt(2/pi) * sigma per pixel, over the image mean.
+struct PathReference {
+  Image image;
+  double noise = 0;
+};
+
+Result<PathReference> path_reference(const RenderScene& rs, const SceneCamera& camera, int spp, int width,
+                                     int height) {
+  PathTracerOptions po;
+  po.spp = spp;
+  po.width = width;
+  po.height = height;
+  po.progress = false;
+  Image variance;
+  po.variance_out = &variance;
+  Stats stats;
+  auto image = render_path(rs, camera, po, stats);
+  if (!image) return image.status();
+  PathReference ref{std::move(image).value(), 0.0};
+  double ref_sum = 0;
+  for (size_t i = 0; i < ref.image.pixels().size(); ++i) {
+    ref.noise += std::sqrt(2.0 / kPiD * double(variance.pixels()[i].mean()));
+    ref_sum += double(ref.image.pixels()[i].mean());
+  }
+  ref.noise /= ref_sum;
+  return ref;
+}
+
 // The preview (32x32 sub-pixel rays per pixel, so that pixels on the light's edge
 // get the reference's coverage) against the path tracer at 1024 spp.
 TEST(RadiosityCornell, PreviewApproachesThePathTracerAsEpsFalls) {
@@ -232,22 +261,9 @@ TEST(RadiosityCornell, PreviewApproachesThePathTracerAsEpsFalls) {
   auto rs = RenderScene::build(*scene);
   ASSERT_TRUE(rs.is_ok()) << rs.message();
   constexpr int kSize = 32;
-  PathTracerOptions po;
-  po.spp = 1024;
-  po.width = po.height = kSize;
-  po.progress = false;
-  Image variance;
-  po.variance_out = &variance;
-  Stats stats;
-  auto ref = render_path(*rs, scene->camera, po, stats);
+  auto ref = path_reference(*rs, scene->camera, 1024, kSize, kSize);
   ASSERT_TRUE(ref.is_ok()) << ref.message();
-  // The reference's own noise in the same measure: E|noise| ~ sqrt(2/pi) * sigma per pixel.
-  double noise = 0, ref_sum = 0;
-  for (size_t i = 0; i < ref->pixels().size(); ++i) {
-    noise += std::sqrt(2.0 / kPiD * double(variance.pixels()[i].mean()));
-    ref_sum += double(ref->pixels()[i].mean());
-  }
-  noise /= ref_sum;
+  const double noise = ref->noise;
 
   double previous = 1e30;
   for (const double eps : {4e-3, 5e-4, 3e-5}) {
@@ -258,7 +274,7 @@ TEST(RadiosityCornell, PreviewApproachesThePathTracerAsEpsFalls) {
     auto sol = solve_radiosity(*scene, *rs, o, rstats);
     ASSERT_TRUE(sol.is_ok()) << sol.message();
     const Image preview = render_radiosity_preview(*sol, *rs, scene->camera, kSize, kSize, 32);
-    const double err = relative_mean_abs_error(preview, *ref);
+    const double err = relative_mean_abs_error(preview, ref->image);
     std::printf("eps %.1e: %zu links, %zu leaves, %d sweeps, %.2f s, relative mean abs error %.4f (reference noise %.4f)\n",
                 eps, sol->link_count, sol->leaves().size(), sol->iterations, sol->solve_seconds, err, noise);
     // The solver is deterministic for a seed and the reference is fixed, so the
@@ -311,31 +327,18 @@ TEST(RadiosityRoom, SimpleRoomWithMeshesSolvesAndMatchesThePathTracer) {
   EXPECT_NEAR(sol->nodes()[19].albedo.r, 0.75f, 1e-6f);
 
   constexpr int kWidth = 32, kHeight = 24;
-  PathTracerOptions po;
-  po.spp = 512;
-  po.width = kWidth;
-  po.height = kHeight;
-  po.progress = false;
-  Image variance;
-  po.variance_out = &variance;
-  Stats stats;
-  auto ref = render_path(*rs, scene->camera, po, stats);
+  auto ref = path_reference(*rs, scene->camera, 512, kWidth, kHeight);
   ASSERT_TRUE(ref.is_ok()) << ref.message();
-  double noise = 0, ref_sum = 0;
-  for (size_t i = 0; i < ref->pixels().size(); ++i) {
-    noise += std::sqrt(2.0 / kPiD * double(variance.pixels()[i].mean()));
-    ref_sum += double(ref->pixels()[i].mean());
-  }
-  noise /= ref_sum;
+  const double noise = ref->noise;
   // A coarse solution first: the finer one must be closer (deterministic, as above).
   RadiosityOptions coarse = o;
   coarse.eps = 2e-4;
   auto coarse_sol = solve_radiosity(*scene, *rs, coarse, rstats);
   ASSERT_TRUE(coarse_sol.is_ok()) << coarse_sol.message();
   const double coarse_err =
-      relative_mean_abs_error(render_radiosity_preview(*coarse_sol, *rs, scene->camera, kWidth, kHeight, 8), *ref);
+      relative_mean_abs_error(render_radiosity_preview(*coarse_sol, *rs, scene->camera, kWidth, kHeight, 8), ref->image);
   const Image preview = render_radiosity_preview(*sol, *rs, scene->camera, kWidth, kHeight, 8);
-  const double err = relative_mean_abs_error(preview, *ref);
+  const double err = relative_mean_abs_error(preview, ref->image);
   std::printf("simple room: %zu patches, %zu links, %zu leaves, %d sweeps, %.2f s, relative mean abs error %.4f "
               "(eps 2e-4: %.4f; reference noise %.4f)\n",
               sol->patch_count(), sol->link_count, sol->leaves().size(), sol->iterations, sol->solve_seconds, err,
