@@ -59,12 +59,6 @@ int run(const Options& opt) {
   }
   if (opt.output.empty()) return fail("nothing to do: give -o OUT.exr (or --export-explicit OUT.obj)");
 
-  phase.reset();
-  auto geometry = render::RenderScene::build(*scene);
-  if (!geometry) return fail(geometry.message());
-  stats.set("time/build_s", phase.seconds());
-  stats.set("scene/triangles", geometry->triangles().size());
-
   Result<Image> image = Image();
   if (opt.method == "radiosity") {
     render::RadiosityOptions ro;
@@ -72,17 +66,22 @@ int run(const Options& opt) {
     ro.iterations = opt.iterations;
     ro.seed = opt.seed;
     ro.threads = opt.threads;
-    auto solution = render::solve_radiosity(*scene, *geometry, ro, stats);
+    auto solution = render::solve_radiosity(*scene, ro, stats);
     if (!solution) return fail(solution.message());
     phase.reset();
     const int width = opt.width > 0 ? opt.width : scene->camera.width;
     const int height = opt.height > 0 ? opt.height : scene->camera.height;
-    image = render::render_radiosity_preview(*solution, *geometry, scene->camera, width, height);
+    image = render::render_radiosity_preview(*solution, scene->camera, width, height);
     stats.set("time/preview_s", phase.seconds());
     std::printf("loom-render: radiosity: %zu patches, %zu links, %d iterations (last change %.2g), %.2f s\n",
                 solution->patch_count(), solution->link_count, solution->iterations, solution->max_change,
                 solution->solve_seconds);
   } else {
+    phase.reset();
+    auto geometry = render::RenderScene::build(*scene);
+    if (!geometry) return fail(geometry.message());
+    stats.set("time/build_s", phase.seconds());
+    stats.set("scene/triangles", geometry->triangles().size());
     render::PathTracerOptions pt;
     pt.spp = opt.spp;
     pt.seed = opt.seed;

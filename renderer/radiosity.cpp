@@ -84,8 +84,8 @@ constexpr int kCoarseDepth = 4;
 
 class Solver {
  public:
-  Solver(const RenderScene& rs, const RadiosityOptions& options, std::vector<Node>& nodes)
-      : rs_(rs), options_(options), nodes_(nodes) {}
+  Solver(const RayScene& rays, float scale, const RadiosityOptions& options, std::vector<Node>& nodes)
+      : rays_(rays), scale_(scale), options_(options), nodes_(nodes) {}
 
   std::vector<std::vector<Link>> links;
   uint64_t shadow_rays = 0;
@@ -177,13 +177,13 @@ class Solver {
       const int a = dot(r.normal, d) >= 0 ? 0 : 1;
       const int b = dot(e.normal, d) <= 0 ? 0 : 1;
       Ray ray;
-      ray.origin = offset_ray_origin(x, a == 0 ? r.normal : -r.normal, rs_.scale());
-      const Vec3 target = offset_ray_origin(y, b == 0 ? e.normal : -e.normal, rs_.scale());
+      ray.origin = offset_ray_origin(x, a == 0 ? r.normal : -r.normal, scale_);
+      const Vec3 target = offset_ray_origin(y, b == 0 ? e.normal : -e.normal, scale_);
       ray.dir = target - ray.origin;
       ray.tmin = 0;
       ray.tmax = 1.0f;
       ++cast[a][b];
-      if (!rs_.rays().occluded(ray)) ++visible[a][b];
+      if (!rays_.occluded(ray)) ++visible[a][b];
     }
     shadow_rays += uint64_t(options_.visibility_rays);
     const int total_visible = visible[0][0] + visible[0][1] + visible[1][0] + visible[1][1];
@@ -306,7 +306,8 @@ class Solver {
   }
 
  private:
-  const RenderScene& rs_;
+  const RayScene& rays_;
+  float scale_ = 1;
   const RadiosityOptions& options_;
   std::vector<Node>& nodes_;
 };
@@ -363,8 +364,7 @@ uint32_t RadiositySolution::leaf_at(size_t patch, float u, float v) const {
   return n;
 }
 
-Result<RadiositySolution> solve_radiosity(const Scene& scene, const RenderScene& render_scene,
-                                          const RadiosityOptions& options, Stats& stats) {
+Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOptions& options, Stats& stats) {
   LOOM_RETURN_IF_ERROR(check_options(options));
   const std::string source = scene.path.empty() ? std::string("scene") : scene.path.string();
   Timer timer;
@@ -430,8 +430,39 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RenderScene&
   const double threshold = options.eps * total_power;
   const float floor = std::max(1e-6f * max_emitted, std::numeric_limits<float>::min());
 
+  // Two triangles per quad patch, one per triangle patch, for the visibility rays
+  // and the preview; prim_patch_ maps a primitive to its patch.
+  auto device = RayDevice::create();
+  if (!device) return device.status();
+  sol.patch_rays_ = std::make_shared<RayScene>(*device);
+  std::vector<Vec3> positions;
+  std::vector<uint32_t> indices;
+  for (size_t p = 0; p < sol.patch_count_; ++p) {
+    const auto base = static_cast<uint32_t>(positions.size());
+    const auto& q = sol.nodes_[p].corners;
+    if (sol.nodes_[p].triangle) {
+      positions.insert(positions.end(), {q[0], q[1], q[2]});
+      indices.insert(indices.end(), {base, base + 1, base + 2});
+      sol.prim_patch_.push_back(uint32_t(p));
+    } else {
+      positions.insert(positions.end(), {q[0], q[1], q[2], q[3]});
+      indices.insert(indices.end(), {base, base + 1, base + 2, base, base + 2, base + 3});
+      sol.prim_patch_.insert(sol.prim_patch_.end(), {uint32_t(p), uint32_t(p)});
+    }
+  }
+  auto id = sol.patch_rays_->add_triangles(positions, indices);
+  if (!id) return id.status();
+  LOOM_RETURN_IF_ERROR(sol.patch_rays_->commit());
+  Vec3 lo = sol.nodes_[0].corners[0], hi = lo;
+  for (size_t p = 0; p < sol.patch_count_; ++p)
+    for (const Vec3& c : sol.nodes_[p].corners) {
+      lo = min(lo, c);
+      hi = max(hi, c);
+    }
+  const float scale = std::max(length(hi - lo), 1e-6f);
+
   tbb::task_arena arena(options.threads > 0 ? options.threads : tbb::task_arena::automatic);
-  Solver solver(render_scene, options, sol.nodes_);
+  Solver solver(*sol.patch_rays_, scale, options, sol.nodes_);
   solver.links.resize(sol.nodes_.size());
   arena.execute([&] {
     // Initial links between every pair of patches that can see each other, refined
@@ -457,29 +488,6 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RenderScene&
     if (sol.nodes_[n].first_child < 0) ++leaves;
   }
 
-  // Two triangles per quad patch, one per triangle patch, for the preview's ray
-  // casts; prim_patch_ maps a primitive to its patch.
-  auto device = RayDevice::create();
-  if (!device) return device.status();
-  sol.patch_rays_ = std::make_shared<RayScene>(*device);
-  std::vector<Vec3> positions;
-  std::vector<uint32_t> indices;
-  for (size_t p = 0; p < sol.patch_count_; ++p) {
-    const auto base = static_cast<uint32_t>(positions.size());
-    const auto& q = sol.nodes_[p].corners;
-    if (sol.nodes_[p].triangle) {
-      positions.insert(positions.end(), {q[0], q[1], q[2]});
-      indices.insert(indices.end(), {base, base + 1, base + 2});
-      sol.prim_patch_.push_back(uint32_t(p));
-    } else {
-      positions.insert(positions.end(), {q[0], q[1], q[2], q[3]});
-      indices.insert(indices.end(), {base, base + 1, base + 2, base, base + 2, base + 3});
-      sol.prim_patch_.insert(sol.prim_patch_.end(), {uint32_t(p), uint32_t(p)});
-    }
-  }
-  auto id = sol.patch_rays_->add_triangles(positions, indices);
-  if (!id) return id.status();
-  LOOM_RETURN_IF_ERROR(sol.patch_rays_->commit());
 
   sol.solve_seconds = timer.seconds();
   stats.set("radiosity/patches", sol.patch_count_);
@@ -515,9 +523,8 @@ Vec2 invert_bilinear(const std::array<Vec3, 4>& q, Vec3 p) {
 
 }  // namespace
 
-Image render_radiosity_preview(const RadiositySolution& solution, const RenderScene& render_scene,
-                               const SceneCamera& camera, int width, int height, int grid) {
-  (void)render_scene;  // the patches' own ray scene holds the same quads
+Image render_radiosity_preview(const RadiositySolution& solution, const SceneCamera& camera, int width, int height,
+                               int grid) {
   Image image(width, height);
   const PinholeCamera cam(camera, width, height);
   const int cells = std::max(grid, 1);

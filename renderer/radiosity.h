@@ -97,10 +97,8 @@ class RadiositySolution {
   double solve_seconds = 0;
 
  private:
-  friend Result<RadiositySolution> solve_radiosity(const Scene&, const RenderScene&, const RadiosityOptions&,
-                                                   Stats&);
-  friend Image render_radiosity_preview(const RadiositySolution&, const RenderScene&, const SceneCamera&, int,
-                                        int, int);
+  friend Result<RadiositySolution> solve_radiosity(const Scene&, const RadiosityOptions&, Stats&);
+  friend Image render_radiosity_preview(const RadiositySolution&, const SceneCamera&, int, int, int);
   std::vector<Node> nodes_;
   size_t patch_count_ = 0;
   std::shared_ptr<RayScene> patch_rays_;   // the initial patches' triangles, for the preview
@@ -108,17 +106,16 @@ class RadiositySolution {
 };
 
 // Solves the scene. Refuses textured quads and transmitting mesh materials with
-// a Status; meshes are loaded here (errors name the file). `render_scene`
-// (built from the same scene) answers the visibility rays. Fills `stats` with
+// a Status; meshes are loaded here (errors name the file). Visibility rays run
+// against the patches themselves. Fills `stats` with
 // radiosity/{patches,nodes,leaves,links,iterations,max_change,shadow_rays} and time/radiosity_s.
-Result<RadiositySolution> solve_radiosity(const Scene& scene, const RenderScene& render_scene,
-                                          const RadiosityOptions& options, Stats& stats);
+Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOptions& options, Stats& stats);
 
 // Flat-shaded picture of a solution: per pixel, the mean over a grid x grid of
 // sub-pixel rays (the path tracer's box filter) of the radiance of the leaf each ray
 // hits, on the side facing the camera (emission included); 0 on a miss. Pixels on
 // the edge of a bright emitter need a fine grid to match a reference's coverage.
-Image render_radiosity_preview(const RadiositySolution& solution, const RenderScene& render_scene,
-                               const SceneCamera& camera, int width, int height, int grid = 4);
+Image render_radiosity_preview(const RadiositySolution& solution, const SceneCamera& camera, int width, int height,
+                               int grid = 4);
 
 }  // namespace loom::render

@@ -22,9 +22,9 @@ using test::parse_or_die;
 
 using test::furnace_scene;
 
-RadiositySolution solve_or_die(const Scene& scene, const RenderScene& rs, const RadiosityOptions& options) {
+RadiositySolution solve_or_die(const Scene& scene, const RadiosityOptions& options) {
   Stats stats;
-  auto sol = solve_radiosity(scene, rs, options, stats);
+  auto sol = solve_radiosity(scene, options, stats);
   EXPECT_TRUE(sol.is_ok()) << sol.message();
   return std::move(sol).value();
 }
@@ -45,9 +45,7 @@ RadiosityOptions furnace_options() {
 TEST(RadiosityFurnace, FormFactorsOfAClosedBoxSumToOne) {
   const float le = 1.0f;
   const Scene scene = parse_or_die(furnace_scene(0.0f, le, 8));
-  auto rs = RenderScene::build(scene);
-  ASSERT_TRUE(rs.is_ok()) << rs.message();
-  const RadiositySolution sol = solve_or_die(scene, *rs, furnace_options());
+  const RadiositySolution sol = solve_or_die(scene, furnace_options());
   double worst = 0, weighted = 0, area = 0;
   for (const RadiosityLeaf& leaf : sol.leaves()) {
     const double delta = double(leaf.irradiance_front.mean()) / (kPiD * double(le)) - 1.0;
@@ -74,9 +72,7 @@ TEST(RadiosityFurnace, FormFactorsOfAClosedBoxSumToOne) {
 TEST(RadiosityFurnace, EveryPatchReachesLeOverOneMinusAlbedo) {
   const float albedo = 0.5f, le = 1.0f;
   const Scene scene = parse_or_die(furnace_scene(albedo, le, 8));
-  auto rs = RenderScene::build(scene);
-  ASSERT_TRUE(rs.is_ok()) << rs.message();
-  const RadiositySolution sol = solve_or_die(scene, *rs, furnace_options());
+  const RadiositySolution sol = solve_or_die(scene, furnace_options());
   ASSERT_EQ(sol.patch_count(), 6u);
   const double expected = double(le) / (1.0 - double(albedo));
   double worst = 0;
@@ -132,9 +128,7 @@ RadiosityOptions mesh_furnace_options() {
 TEST(RadiosityMeshFurnace, FormFactorsOfATriangleBoxSumToOne) {
   const float le = 1.0f;
   const Scene scene = mesh_furnace_scene("furnace_a0", 0.0f, le);
-  auto rs = RenderScene::build(scene);
-  ASSERT_TRUE(rs.is_ok()) << rs.message();
-  const RadiositySolution sol = solve_or_die(scene, *rs, mesh_furnace_options());
+  const RadiositySolution sol = solve_or_die(scene, mesh_furnace_options());
   ASSERT_EQ(sol.patch_count(), 12u);
   double worst = 0, weighted = 0, area = 0;
   for (const RadiosityLeaf& leaf : sol.leaves()) {
@@ -157,9 +151,7 @@ TEST(RadiosityMeshFurnace, FormFactorsOfATriangleBoxSumToOne) {
 TEST(RadiosityMeshFurnace, EveryTriangleReachesLeOverOneMinusAlbedo) {
   const float albedo = 0.5f, le = 1.0f;
   const Scene scene = mesh_furnace_scene("furnace_a05", albedo, le);
-  auto rs = RenderScene::build(scene);
-  ASSERT_TRUE(rs.is_ok()) << rs.message();
-  const RadiositySolution sol = solve_or_die(scene, *rs, mesh_furnace_options());
+  const RadiositySolution sol = solve_or_die(scene, mesh_furnace_options());
   ASSERT_EQ(sol.patch_count(), 12u);
   const double expected = double(le) / (1.0 - double(albedo));
   double worst = 0;
@@ -189,10 +181,8 @@ TEST(RadiosityScene, RefusesTransmittingMeshMaterials) {
     "objects": [{"type": "mesh", "file": "sheet.obj"}]})";
   auto scene = parse_scene(text, "sheet.json", dir);
   ASSERT_TRUE(scene.is_ok()) << scene.message();
-  auto rs = RenderScene::build(*scene);
-  ASSERT_TRUE(rs.is_ok()) << rs.message();
   Stats stats;
-  auto sol = solve_radiosity(*scene, *rs, RadiosityOptions{}, stats);
+  auto sol = solve_radiosity(*scene, RadiosityOptions{}, stats);
   ASSERT_FALSE(sol.is_ok());
   EXPECT_NE(sol.message().find("'leaf'"), std::string::npos) << sol.message();
   EXPECT_NE(sol.message().find("transmits light"), std::string::npos) << sol.message();
@@ -205,13 +195,13 @@ TEST(RadiosityScene, RefusesAbsurdOptions) {
   Stats stats;
   RadiosityOptions o;
   o.eps = -1;
-  EXPECT_FALSE(solve_radiosity(scene, *rs, o, stats).is_ok());
+  EXPECT_FALSE(solve_radiosity(scene, o, stats).is_ok());
   o = RadiosityOptions{};
   o.max_depth = 100;
-  EXPECT_FALSE(solve_radiosity(scene, *rs, o, stats).is_ok());
+  EXPECT_FALSE(solve_radiosity(scene, o, stats).is_ok());
   o = RadiosityOptions{};
   o.visibility_rays = -3;
-  EXPECT_FALSE(solve_radiosity(scene, *rs, o, stats).is_ok());
+  EXPECT_FALSE(solve_radiosity(scene, o, stats).is_ok());
 }
 
 // Mean absolute error of `img` against `ref`, relative to the reference's mean.
@@ -271,9 +261,9 @@ TEST(RadiosityCornell, PreviewApproachesThePathTracerAsEpsFalls) {
     o.eps = eps;
     o.visibility_rays = 8;
     Stats rstats;
-    auto sol = solve_radiosity(*scene, *rs, o, rstats);
+    auto sol = solve_radiosity(*scene, o, rstats);
     ASSERT_TRUE(sol.is_ok()) << sol.message();
-    const Image preview = render_radiosity_preview(*sol, *rs, scene->camera, kSize, kSize, 32);
+    const Image preview = render_radiosity_preview(*sol, scene->camera, kSize, kSize, 32);
     const double err = relative_mean_abs_error(preview, ref->image);
     std::printf("eps %.1e: %zu links, %zu leaves, %d sweeps, %.2f s, relative mean abs error %.4f (reference noise %.4f)\n",
                 eps, sol->link_count, sol->leaves().size(), sol->iterations, sol->solve_seconds, err, noise);
@@ -302,7 +292,7 @@ TEST(RadiosityRoom, SimpleRoomWithMeshesSolvesAndMatchesThePathTracer) {
   o.eps = 1e-5;
   o.visibility_rays = 8;
   Stats rstats;
-  auto sol = solve_radiosity(*scene, *rs, o, rstats);
+  auto sol = solve_radiosity(*scene, o, rstats);
   ASSERT_TRUE(sol.is_ok()) << sol.message();
   ASSERT_EQ(sol->patch_count(), 7u + 12u + 12u);
   for (size_t p = 0; p < sol->patch_count(); ++p) {
@@ -333,11 +323,11 @@ TEST(RadiosityRoom, SimpleRoomWithMeshesSolvesAndMatchesThePathTracer) {
   // A coarse solution first: the finer one must be closer (deterministic, as above).
   RadiosityOptions coarse = o;
   coarse.eps = 2e-4;
-  auto coarse_sol = solve_radiosity(*scene, *rs, coarse, rstats);
+  auto coarse_sol = solve_radiosity(*scene, coarse, rstats);
   ASSERT_TRUE(coarse_sol.is_ok()) << coarse_sol.message();
   const double coarse_err =
-      relative_mean_abs_error(render_radiosity_preview(*coarse_sol, *rs, scene->camera, kWidth, kHeight, 8), ref->image);
-  const Image preview = render_radiosity_preview(*sol, *rs, scene->camera, kWidth, kHeight, 8);
+      relative_mean_abs_error(render_radiosity_preview(*coarse_sol, scene->camera, kWidth, kHeight, 8), ref->image);
+  const Image preview = render_radiosity_preview(*sol, scene->camera, kWidth, kHeight, 8);
   const double err = relative_mean_abs_error(preview, ref->image);
   std::printf("simple room: %zu patches, %zu links, %zu leaves, %d sweeps, %.2f s, relative mean abs error %.4f "
               "(eps 2e-4: %.4f; reference noise %.4f)\n",
