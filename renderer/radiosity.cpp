@@ -3,23 +3,63 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 
 #include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
+#include "common/bins.h"
 #include "common/mesh.h"
 #include "common/rng.h"
+#include "formats/pack.h"
 #include "renderer/camera.h"
 #include "renderer/quad_map.h"
 #include "renderer/ray_offset.h"
 
 namespace loom::render {
 
+// One scene texture as the solver reads it: the mapped pack and raw pointers to
+// its per-level tables (checked once, at open).
+struct RadiosityTexture {
+  RadiosityTexture(PackReader p, int n) : pack(std::move(p)), bins(n) {}
+  PackReader pack;
+  HemisphereBins bins;
+  int levels = 0;
+  int count = 0;                                   // bins per hemisphere
+  std::array<std::vector<const float*>, 2> brdf;   // [incident side][level]
+  std::array<std::vector<const float*>, 2> btdf;
+  std::array<std::vector<const float*>, 2> transparency;
+  std::vector<float> proj;                         // projected solid angle per bin
+  uint64_t table_bytes = 0;                        // BRDF + BTDF + transparency bytes of every level
+
+  // Cell of level `level` holding (u, v) of the tile.
+  size_t cell(int level, float u, float v) const {
+    const int cells = 1 << level;
+    const int cu = std::clamp(int(u * float(cells)), 0, cells - 1);
+    const int cv = std::clamp(int(v * float(cells)), 0, cells - 1);
+    return size_t(cv) * size_t(cells) + size_t(cu);
+  }
+  // Fraction of light arriving from `toward_light_local` (tile frame; its z sign
+  // picks the side) that crosses the finest cell at (u, v) untouched.
+  float transparency_at(float u, float v, Vec3 toward_light_local) const {
+    Side side;
+    const int bin = bins.bin_of(toward_light_local, &side);
+    const int level = levels - 1;
+    return transparency[size_t(side)][size_t(level)][cell(level, u, v) * size_t(count) + size_t(bin)];
+  }
+};
+
+struct RadiosityTextures {
+  std::vector<std::optional<RadiosityTexture>> list;  // per scene texture; empty where unused
+  uint64_t mapped_bytes = 0;
+  uint64_t table_bytes = 0;
+};
+
 namespace {
 
 using Node = RadiositySolution::Node;
-
 
 float quad_area(const std::array<Vec3, 4>& q) {
   return 0.5f * (length(cross(q[1] - q[0], q[2] - q[0])) + length(cross(q[2] - q[0], q[3] - q[0])));
@@ -62,47 +102,93 @@ Vec2 uniform_uv(const Node& n, float r1, float r2) {
   return {u, std::clamp(1 - w, n.v0, n.v0 + n.size)};
 }
 
-// A transfer from emitter node `emitter` to the node that holds the link:
-// irradiance on receiver side a per unit exitance leaving the emitter's side b.
-struct Link {
+// A direction in a node's tile frame (x along the tangent, z along the normal).
+Vec3 to_local(const Node& n, Vec3 d) {
+  const Vec3 bitangent = cross(n.normal, n.tangent);
+  return {dot(d, n.tangent), dot(d, bitangent), dot(d, n.normal)};
+}
+
+// Inverts the bilinear map of `q` at a point on (or near) it by Gauss-Newton.
+Vec2 invert_bilinear(const std::array<Vec3, 4>& q, Vec3 p, Vec2 start) {
+  float u = start.x, v = start.y;
+  for (int it = 0; it < 8; ++it) {
+    const Vec3 r = bilerp(q, u, v) - p;
+    const Vec3 du = bilerp_du(q, v), dv = bilerp_dv(q, u);
+    const float a = dot(du, du), b = dot(du, dv), c = dot(dv, dv);
+    const float g0 = dot(du, r), g1 = dot(dv, r);
+    const float det = a * c - b * b;
+    if (!(std::fabs(det) > 0)) break;
+    const float su = (c * g0 - b * g1) / det, sv = (a * g1 - b * g0) / det;
+    u = std::clamp(u - su, 0.0f, 1.0f);
+    v = std::clamp(v - sv, 0.0f, 1.0f);
+    if (std::fabs(su) + std::fabs(sv) < 1e-6f) break;
+  }
+  return {u, v};
+}
+
+// (u, v) on initial patch `root` of a hit on one of its triangles (`second`: the
+// quad's triangle (v0, v2, v3)).
+Vec2 root_uv(const Node& root, const Hit& hit, bool second, Vec3 point) {
+  const float b1 = std::clamp(hit.u, 0.0f, 1.0f), b2 = std::clamp(hit.v, 0.0f, 1.0f);
+  if (root.triangle) {
+    // Barycentrics (b1, b2) of p1, p2: P(u, v) = p0 + u (1 - v) e1 + v e2.
+    return {b2 < 1 ? std::clamp(b1 / (1 - b2), 0.0f, 1.0f) : 0.0f, b2};
+  }
+  // Exact for parallelograms; a few Newton steps make it exact for any planar quad.
+  const Vec2 guess = second ? Vec2{b1, std::min(b1 + b2, 1.0f)} : Vec2{std::min(b1 + b2, 1.0f), b2};
+  return invert_bilinear(root.corners, point, guess);
+}
+
+// Links between elements whose depths sum to less than this are refined on their
+// unoccluded transfer when no visibility ray gets through.
+constexpr int kCoarseDepth = 4;
+
+}  // namespace
+
+// A transfer from emitter node `emitter` to the node that holds the link: the
+// irradiance on receiver side a per unit exitance (pi L) leaving emitter quadrant
+// q's side b, in the emitter's exit bin e_bin and the receiver's incident bin r_bin.
+struct RadiosityLink {
   uint32_t emitter = 0;
-  float transfer[2][2] = {{0, 0}, {0, 0}};
-  // Unoccluded transfer of classes no shadow ray got through on a coarse link,
+  uint16_t e_bin = 0, r_bin = 0;
+  float transfer[4][2][2] = {};
+  // Unoccluded transfer of classes no visibility ray got through on a coarse link,
   // seen only by the oracle.
-  float hidden[2][2] = {{0, 0}, {0, 0}};
+  float hidden[2][2] = {};
+  bool through_holes = false;  // some visibility ray crossed a textured patch
+  float total(int a, int b) const {
+    return transfer[0][a][b] + transfer[1][a][b] + transfer[2][a][b] + transfer[3][a][b];
+  }
   bool is_zero() const {
     for (int a = 0; a < 2; ++a)
       for (int b = 0; b < 2; ++b)
-        if (transfer[a][b] != 0 || hidden[a][b] != 0) return false;
+        if (total(a, b) != 0 || hidden[a][b] != 0) return false;
     return true;
   }
 };
 
-// Links between elements whose depths sum to less than this are refined on their
-// unoccluded transfer when no shadow ray gets through.
-constexpr int kCoarseDepth = 4;
-
-class Solver {
+class RadiositySolver {
  public:
-  Solver(const RayScene& rays, float scale, const RadiosityOptions& options, std::vector<Node>& nodes)
-      : rays_(rays), scale_(scale), options_(options), nodes_(nodes) {}
+  using Link = RadiosityLink;
+
+  RadiositySolver(RadiositySolution& sol, const RadiosityOptions& options)
+      : sol_(sol), nodes_(sol.nodes_), rad_(sol.radiance_), options_(options) {}
 
   std::vector<std::vector<Link>> links;
-  uint64_t shadow_rays = 0;
+  std::vector<Rgb> gathered;  // per node at Node::offset, like the radiances
+  uint64_t visibility_rays = 0;
+  uint64_t texture_crossings = 0;
 
-  Node child_node(const Node& parent, const std::array<Vec3, 4>& root_corners, int i, int j) const {
-    Node c;
-    c.root = parent.root;
-    c.depth = parent.depth + 1;
-    c.size = parent.size * 0.5f;
-    c.u0 = parent.u0 + float(i) * c.size;
-    c.v0 = parent.v0 + float(j) * c.size;
-    init_geometry(c, root_corners);
-    c.triangle = parent.triangle;
-    c.albedo = parent.albedo;
-    c.emitted_exitance = parent.emitted_exitance;
-    c.exitance = parent.exitance;  // the parent's estimate, until the first push-pull
-    return c;
+  const RadiosityTexture* texture_of(const Node& n) const {
+    return n.texture >= 0 ? &*sol_.textures_->list[size_t(n.texture)] : nullptr;
+  }
+  int bin_toward(const Node& n, Vec3 d) const {
+    if (n.bins == 1) return 0;
+    return texture_of(n)->bins.bin_of(to_local(n, d));
+  }
+  Rgb* radiance(uint32_t n, int side) { return &rad_[nodes_[n].offset + size_t(side) * nodes_[n].bins]; }
+  const Rgb* radiance(uint32_t n, int side) const {
+    return &rad_[nodes_[n].offset + size_t(side) * nodes_[n].bins];
   }
 
   static void init_geometry(Node& n, const std::array<Vec3, 4>& root_corners) {
@@ -111,8 +197,20 @@ class Solver {
                  bilerp(root_corners, n.u0, v1)};
     n.area = quad_area(n.corners);
     const float uc = n.u0 + 0.5f * n.size, vc = n.v0 + 0.5f * n.size;
-    const Vec3 nn = cross(bilerp_du(root_corners, vc), bilerp_dv(root_corners, uc));
-    n.normal = normalize(nn);
+    const Vec3 du = bilerp_du(root_corners, vc);
+    n.normal = normalize(cross(du, bilerp_dv(root_corners, uc)));
+    // Gram-Schmidt, so the tile frame stays orthonormal on skewed quads.
+    Vec3 t = du - n.normal * dot(du, n.normal);
+    if (!(length(t) > 0)) t = Frame::from_normal(n.normal).s;
+    n.tangent = normalize(t);
+  }
+
+  // Appends node `n` (geometry set) with its radiance storage.
+  uint32_t push_node(Node n) {
+    n.offset = rad_.size();
+    rad_.resize(rad_.size() + 2 * size_t(n.bins));
+    nodes_.push_back(n);
+    return uint32_t(nodes_.size() - 1);
   }
 
   bool splittable(uint32_t n) const {
@@ -127,11 +225,58 @@ class Solver {
     const auto first = static_cast<int32_t>(nodes_.size());
     for (int j = 0; j < 2; ++j)
       for (int i = 0; i < 2; ++i) {
-        Node c = child_node(nodes_[n], root_corners, i, j);
-        nodes_.push_back(c);
+        Node c = nodes_[n];
+        c.depth += 1;
+        c.size *= 0.5f;
+        c.u0 += float(i) * c.size;
+        c.v0 += float(j) * c.size;
+        c.first_child = -1;
+        init_geometry(c, root_corners);
+        const uint32_t id = push_node(c);
+        // The parent's estimate, until the next push-pull.
+        std::copy_n(&rad_[nodes_[n].offset], 2 * size_t(c.bins), &rad_[nodes_[id].offset]);
       }
     nodes_[n].first_child = first;
     links.resize(nodes_.size());
+  }
+
+  // How much of the light travelling from `from` to `to` (world points) arrives:
+  // 0 past a plain patch, the product of the transparencies of the textured
+  // patches crossed otherwise.
+  float transmission(Vec3 from, Vec3 to, bool& crossed) const {
+    Ray ray;
+    ray.origin = from;
+    ray.dir = to - from;
+    ray.tmin = 0;
+    ray.tmax = 1.0f;
+    if (!sol_.textures_ || sol_.textures_->list.empty()) return sol_.patch_rays_->occluded(ray) ? 0.0f : 1.0f;
+    const float step = 1e-5f * sol_.scale_ / std::max(length(ray.dir), 1e-30f);
+    float t = 1.0f;
+    for (int k = 0; k < kMaxTextureCrossings; ++k) {
+      const Hit hit = sol_.patch_rays_->intersect(ray);
+      if (!hit.valid()) return t;
+      const uint32_t root = sol_.prim_patch_[hit.prim_id];
+      const Node& node = nodes_[root];
+      if (node.texture < 0) return 0.0f;
+      crossed = true;
+      const Vec3 p = ray.origin + ray.dir * hit.t;
+      const bool second = sol_.prim_second_[hit.prim_id] != 0;
+      const Vec2 uv = root_uv(node, hit, second, p);
+      t *= texture_of(node)->transparency_at(uv.x, uv.y, to_local(node, ray.dir));
+      if (!(t > 1e-6f)) return 0.0f;
+      ray.tmin = hit.t + step + 1e-6f * hit.t;
+      if (ray.tmin >= ray.tmax) return t;
+    }
+    return t;
+  }
+
+  Vec3 centroid(const Node& n) const {
+    Vec3 c;
+    for (int q = 0; q < 4; ++q) {
+      const Quadrant qd = quadrant_of(n, q);
+      c += bilerp(nodes_[n.root].corners, qd.u, qd.v) * qd.weight;
+    }
+    return c;
   }
 
   // The disk approximation of DESIGN §6 between the receiver's four quadrant
@@ -158,14 +303,19 @@ class Solver {
         const float cos_e = -dot(e.normal, d) * inv_r;
         if (cos_r == 0 || cos_e == 0) continue;
         const float value = disk_area * std::fabs(cos_r) * std::fabs(cos_e) / (kPi * r2 + disk_area);
-        link.transfer[cos_r > 0 ? 0 : 1][cos_e > 0 ? 0 : 1] += rqd.weight * value;
+        link.transfer[ei][cos_r > 0 ? 0 : 1][cos_e > 0 ? 0 : 1] += rqd.weight * value;
       }
     }
-    if (link.is_zero() || options_.visibility_rays == 0) return link;
+    if (link.is_zero()) return link;
+    const Vec3 dc = centroid(e) - centroid(r);
+    link.r_bin = uint16_t(bin_toward(r, dc));
+    link.e_bin = uint16_t(bin_toward(e, -dc));
+    if (options_.visibility_rays == 0) return link;
     // Visibility per (receiver side, emitter side) class: what the front of a
     // receiver sees of an emitter can be open while its back is walled in.
     Rng rng(options_.seed, (uint64_t(receiver) << 32) | emitter);
-    int visible[2][2] = {{0, 0}, {0, 0}}, cast[2][2] = {{0, 0}, {0, 0}};
+    float visible[2][2] = {{0, 0}, {0, 0}};
+    int cast[2][2] = {{0, 0}, {0, 0}};
     for (int k = 0; k < options_.visibility_rays; ++k) {
       const float r1 = rng.uniform(), r2 = rng.uniform();
       const Vec2 xu = uniform_uv(r, r1, r2);
@@ -176,39 +326,35 @@ class Solver {
       const Vec3 d = y - x;
       const int a = dot(r.normal, d) >= 0 ? 0 : 1;
       const int b = dot(e.normal, d) <= 0 ? 0 : 1;
-      Ray ray;
-      ray.origin = offset_ray_origin(x, a == 0 ? r.normal : -r.normal, scale_);
-      const Vec3 target = offset_ray_origin(y, b == 0 ? e.normal : -e.normal, scale_);
-      ray.dir = target - ray.origin;
-      ray.tmin = 0;
-      ray.tmax = 1.0f;
+      const Vec3 from = offset_ray_origin(x, a == 0 ? r.normal : -r.normal, sol_.scale_);
+      const Vec3 to = offset_ray_origin(y, b == 0 ? e.normal : -e.normal, sol_.scale_);
       ++cast[a][b];
-      if (!rays_.occluded(ray)) ++visible[a][b];
+      visible[a][b] += transmission(from, to, link.through_holes);
     }
-    shadow_rays += uint64_t(options_.visibility_rays);
-    const int total_visible = visible[0][0] + visible[0][1] + visible[1][0] + visible[1][1];
-    const float overall = float(total_visible) / float(options_.visibility_rays);
+    visibility_rays += uint64_t(options_.visibility_rays);
+    const float total_visible = visible[0][0] + visible[0][1] + visible[1][0] + visible[1][1];
+    const float overall = total_visible / float(options_.visibility_rays);
     // A coarse link that no ray got through may still be partly open: keep its
     // unoccluded transfer for the oracle so that it is refined, not dropped.
     const bool coarse = r.depth + e.depth < kCoarseDepth;
     for (int a = 0; a < 2; ++a)
       for (int b = 0; b < 2; ++b) {
-        const float v = cast[a][b] > 0 ? float(visible[a][b]) / float(cast[a][b]) : overall;
-        if (coarse && v == 0) link.hidden[a][b] = link.transfer[a][b];
-        link.transfer[a][b] *= v;
+        const float v = cast[a][b] > 0 ? visible[a][b] / float(cast[a][b]) : overall;
+        if (coarse && v == 0) link.hidden[a][b] = link.total(a, b);
+        for (int q = 0; q < 4; ++q) link.transfer[q][a][b] *= v;
       }
     return link;
   }
 
   // BFA: the power the link carries onto its receiver, in W (largest channel).
   double link_power(uint32_t receiver, const Link& link) const {
-    const Node& e = nodes_[link.emitter];
     double best = 0;
     for (int c = 0; c < 3; ++c) {
       double irradiance = 0;
-      for (int a = 0; a < 2; ++a)
-        for (int b = 0; b < 2; ++b)
-          irradiance += double(link.transfer[a][b] + link.hidden[a][b]) * double(e.exitance[size_t(b)][c]);
+      for (int b = 0; b < 2; ++b) {
+        const double exitance = kPiD * double(radiance(link.emitter, b)[link.e_bin][c]);
+        for (int a = 0; a < 2; ++a) irradiance += double(link.total(a, b) + link.hidden[a][b]) * exitance;
+      }
       best = std::max(best, irradiance);
     }
     return best * double(nodes_[receiver].area);
@@ -239,7 +385,7 @@ class Solver {
     return false;
   }
 
-  // Re-checks every link against the oracle with the current radiosities.
+  // Re-checks every link against the oracle with the current radiances.
   bool refine_all(double threshold) {
     bool refined = false;
     const size_t count = nodes_.size();
@@ -258,59 +404,148 @@ class Solver {
   }
 
   void gather() {
+    gathered.assign(rad_.size(), Rgb());
     tbb::parallel_for(tbb::blocked_range<size_t>(0, nodes_.size()), [&](const tbb::blocked_range<size_t>& range) {
       for (size_t n = range.begin(); n != range.end(); ++n) {
-        std::array<Rgb, 2> h{};
+        const Node& node = nodes_[n];
+        Rgb* g = &gathered[node.offset];
         for (const Link& link : links[n]) {
           const Node& e = nodes_[link.emitter];
-          for (int a = 0; a < 2; ++a)
-            h[size_t(a)] += e.exitance[0] * link.transfer[a][0] + e.exitance[1] * link.transfer[a][1];
+          for (int b = 0; b < 2; ++b) {
+            Rgb in[2];
+            if (e.first_child >= 0) {
+              for (uint32_t q = 0; q < 4; ++q) {
+                const Rgb le = radiance(uint32_t(e.first_child) + q, b)[link.e_bin] * kPi;
+                in[0] += le * link.transfer[q][0][b];
+                in[1] += le * link.transfer[q][1][b];
+              }
+            } else {
+              const Rgb le = radiance(link.emitter, b)[link.e_bin] * kPi;
+              in[0] = le * link.total(0, b);
+              in[1] = le * link.total(1, b);
+            }
+            g[link.r_bin] += in[0];
+            g[size_t(node.bins) + link.r_bin] += in[1];
+          }
         }
-        nodes_[n].gathered = h;
       }
     });
   }
 
-  // Push gathered irradiance down unchanged, pull exitance up as the area-weighted
-  // mean. Returns the node's new exitance; `change` collects the leaves' relative change.
-  std::array<Rgb, 2> push_pull(uint32_t n, const std::array<Rgb, 2>& from_above, float floor, double& change) {
-    Node& node = nodes_[n];
-    const std::array<Rgb, 2> h{from_above[0] + node.gathered[0], from_above[1] + node.gathered[1]};
-    node.irradiance = h;
-    std::array<Rgb, 2> b{};
-    if (node.first_child < 0) {
-      b[0] = node.emitted_exitance + node.albedo * h[0];
-      b[1] = node.albedo * h[1];
-      for (int s = 0; s < 2; ++s)
-        for (int c = 0; c < 3; ++c) {
-          const float scale = std::max({std::fabs(b[size_t(s)][c]), std::fabs(node.exitance[size_t(s)][c]), floor});
-          change = std::max(change, double(std::fabs(b[size_t(s)][c] - node.exitance[size_t(s)][c]) / scale));
+  // A leaf's outgoing radiance from the irradiance h arriving per side and bin.
+  void shade(uint32_t n, const Rgb* h) {
+    const Node& node = nodes_[n];
+    Rgb* out = &rad_[node.offset];
+    if (node.texture < 0) {
+      out[0] = (node.emitted_exitance + node.albedo * h[0] + node.transmittance * h[1]) * kInvPi;
+      out[1] = (node.albedo * h[1] + node.transmittance * h[0]) * kInvPi;
+      return;
+    }
+    const RadiosityTexture& tx = *texture_of(node);
+    const size_t count = size_t(tx.count);
+    const int level = std::min(node.depth, tx.levels - 1);
+    const size_t cell = tx.cell(level, node.u0 + 0.5f * node.size, node.v0 + 0.5f * node.size);
+    std::fill(out, out + 2 * count, Rgb());
+    for (int s = 0; s < 2; ++s) {
+      const float* brdf = tx.brdf[size_t(s)][size_t(level)] + cell * count * count * 3;
+      const float* btdf = tx.btdf[size_t(s)][size_t(level)] + cell * count * count * 3;
+      Rgb* same = out + size_t(s) * count;
+      Rgb* other = out + size_t(1 - s) * count;
+      for (size_t i = 0; i < count; ++i) {
+        const Rgb e = h[size_t(s) * count + i];
+        if (e.is_black()) continue;
+        const float* fr = brdf + i * count * 3;
+        const float* ft = btdf + i * count * 3;
+        for (size_t o = 0; o < count; ++o) {
+          same[o] += Rgb(e.r * fr[3 * o], e.g * fr[3 * o + 1], e.b * fr[3 * o + 2]);
+          other[o] += Rgb(e.r * ft[3 * o], e.g * ft[3 * o + 1], e.b * ft[3 * o + 2]);
         }
-    } else {
-      float area = 0;
-      for (uint32_t c = 0; c < 4; ++c) {
-        const auto child = uint32_t(node.first_child) + c;
-        const std::array<Rgb, 2> bc = push_pull(child, h, floor, change);
-        const float a = nodes_[child].area;
-        b[0] += bc[0] * a;
-        b[1] += bc[1] * a;
-        area += a;
-      }
-      if (area > 0) {
-        b[0] = b[0] / area;
-        b[1] = b[1] / area;
       }
     }
-    nodes_[n].exitance = b;
+  }
+
+  std::array<Rgb, 2> exitance_of(uint32_t n) const {
+    const Node& node = nodes_[n];
+    if (node.bins == 1) return {radiance(n, 0)[0] * kPi, radiance(n, 1)[0] * kPi};
+    const RadiosityTexture& tx = *texture_of(node);
+    std::array<Rgb, 2> b{};
+    for (int s = 0; s < 2; ++s) {
+      const Rgb* l = radiance(n, s);
+      for (int o = 0; o < tx.count; ++o) b[size_t(s)] += l[o] * tx.proj[size_t(o)];
+    }
     return b;
   }
 
+  // Pushes gathered irradiance down unchanged (per side and incident bin), pulls
+  // radiance up as the area-weighted mean. `change` collects the leaves'
+  // relative change of exitance.
+  void push_pull(uint32_t n, const Rgb* from_above, float floor, double& change) {
+    const size_t values = 2 * size_t(nodes_[n].bins);
+    std::vector<Rgb> h(values);
+    for (size_t k = 0; k < values; ++k) h[k] = from_above[k] + gathered[nodes_[n].offset + k];
+    {
+      Node& node = nodes_[n];
+      node.irradiance = {};
+      for (size_t k = 0; k < values; ++k) node.irradiance[k < values / 2 ? 0 : 1] += h[k];
+    }
+    if (nodes_[n].first_child < 0) {
+      const std::array<Rgb, 2> before = nodes_[n].exitance;
+      shade(n, h.data());
+      const std::array<Rgb, 2> after = exitance_of(n);
+      for (int s = 0; s < 2; ++s)
+        for (int c = 0; c < 3; ++c) {
+          const float scale = std::max({std::fabs(after[size_t(s)][c]), std::fabs(before[size_t(s)][c]), floor});
+          change = std::max(change, double(std::fabs(after[size_t(s)][c] - before[size_t(s)][c]) / scale));
+        }
+      nodes_[n].exitance = after;
+      return;
+    }
+    std::vector<Rgb> sum(values);
+    float area = 0;
+    std::array<Rgb, 2> exitance{};
+    for (uint32_t q = 0; q < 4; ++q) {
+      const auto child = uint32_t(nodes_[n].first_child) + q;
+      push_pull(child, h.data(), floor, change);
+      const float a = nodes_[child].area;
+      const Rgb* l = &rad_[nodes_[child].offset];
+      for (size_t k = 0; k < values; ++k) sum[k] += l[k] * a;
+      exitance[0] += nodes_[child].exitance[0] * a;
+      exitance[1] += nodes_[child].exitance[1] * a;
+      area += a;
+    }
+    if (area > 0) {
+      Rgb* l = &rad_[nodes_[n].offset];
+      for (size_t k = 0; k < values; ++k) l[k] = sum[k] / area;
+      nodes_[n].exitance = {exitance[0] / area, exitance[1] / area};
+    }
+  }
+
+  double push_pull_all(float floor) {
+    tbb::enumerable_thread_specific<double> changes(0.0);
+    tbb::parallel_for(tbb::blocked_range<uint32_t>(0, uint32_t(sol_.patch_count_)),
+                      [&](const tbb::blocked_range<uint32_t>& range) {
+                        double& change = changes.local();
+                        std::vector<Rgb> zero;
+                        for (uint32_t p = range.begin(); p != range.end(); ++p) {
+                          zero.assign(2 * size_t(nodes_[p].bins), Rgb());
+                          push_pull(p, zero.data(), floor, change);
+                        }
+                      });
+    double change = 0;
+    for (double c : changes) change = std::max(change, c);
+    return change;
+  }
+
  private:
-  const RayScene& rays_;
-  float scale_ = 1;
-  const RadiosityOptions& options_;
+  RadiositySolution& sol_;
   std::vector<Node>& nodes_;
+  std::vector<Rgb>& rad_;
+  const RadiosityOptions& options_;
 };
+
+namespace {
+
+using Link = RadiosityLink;
 
 Status check_options(const RadiosityOptions& o) {
   if (!(o.eps > 0) || !std::isfinite(o.eps)) return error("radiosity: --eps must be a positive number, not {}", o.eps);
@@ -326,11 +561,52 @@ Status check_options(const RadiosityOptions& o) {
   return Status::ok();
 }
 
+// Opens the pack of scene texture `index` and takes raw pointers to its tables
+// (checking every table's checksum once, here).
+Result<RadiosityTexture> open_texture(const Scene& scene, size_t index) {
+  const SceneTexture& st = scene.textures[index];
+  auto pack = PackReader::open(st.pack);
+  if (!pack) return pack.status();
+  const int n = pack->header().bins_per_axis;
+  RadiosityTexture tx(std::move(pack).value(), n);
+  tx.levels = tx.pack.header().levels;
+  tx.count = tx.bins.count();
+  for (int b = 0; b < tx.count; ++b) tx.proj.push_back(float(tx.bins.proj_solid_angle(b)));
+  for (Side side : {Side::kFront, Side::kBack}) {
+    const auto s = size_t(side);
+    for (int l = 0; l < tx.levels; ++l) {
+      auto brdf = tx.pack.brdf(side, l);
+      if (!brdf) return brdf.status();
+      auto btdf = tx.pack.btdf(side, l);
+      if (!btdf) return btdf.status();
+      auto transparency = tx.pack.transparency(side, l);
+      if (!transparency) return transparency.status();
+      tx.brdf[s].push_back(brdf->data().data());
+      tx.btdf[s].push_back(btdf->data().data());
+      tx.transparency[s].push_back(transparency->data().data());
+      tx.table_bytes += (brdf->data().size() + btdf->data().size() + transparency->data().size()) * sizeof(float);
+    }
+  }
+  return tx;
+}
+
 }  // namespace
+
+RadiositySolution::RadiositySolution() = default;
+RadiositySolution::~RadiositySolution() = default;
+RadiositySolution::RadiositySolution(RadiositySolution&&) noexcept = default;
+RadiositySolution& RadiositySolution::operator=(RadiositySolution&&) noexcept = default;
 
 Rgb RadiositySolution::patch_radiance(size_t patch, int side) const {
   // Internal nodes hold the area-weighted mean of their children after push-pull.
   return nodes_[patch].exitance[size_t(side)] * kInvPi;
+}
+
+Rgb RadiositySolution::radiance_toward(uint32_t node, int side, Vec3 world_dir) const {
+  const Node& n = nodes_[node];
+  const Rgb* l = &radiance_[n.offset + size_t(side) * n.bins];
+  if (n.bins == 1) return l[0];
+  return l[textures_->list[size_t(n.texture)]->bins.bin_of(to_local(n, world_dir))];
 }
 
 std::vector<RadiosityLeaf> RadiositySolution::leaves() const {
@@ -367,22 +643,44 @@ uint32_t RadiositySolution::leaf_at(size_t patch, float u, float v) const {
 Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOptions& options, Stats& stats) {
   LOOM_RETURN_IF_ERROR(check_options(options));
   const std::string source = scene.path.empty() ? std::string("scene") : scene.path.string();
-  Timer timer;
+  Timer timer, phase;
   RadiositySolution sol;
+  RadiositySolver solver(sol, options);
 
-  // Initial patches: the plain quads and every mesh triangle, in scene order.
-  auto add_patch = [&](const std::array<Vec3, 4>& corners, bool triangle, Rgb albedo, Rgb emission) {
+  // The packs the scene's textured quads name, each opened once.
+  sol.textures_ = std::make_shared<RadiosityTextures>();
+  sol.textures_->list.resize(scene.textures.size());
+  for (const SceneObject& obj : scene.objects) {
+    if (obj.texture < 0) continue;
+    if (size_t(obj.texture) >= scene.textures.size())
+      return error("{}: {}: the texture is out of range", source, obj.location);
+    auto& slot = sol.textures_->list[size_t(obj.texture)];
+    if (slot) continue;
+    auto tx = open_texture(scene, size_t(obj.texture));
+    if (!tx) return error("{}: {}: {}", source, obj.location, tx.message());
+    sol.textures_->mapped_bytes += tx->pack.file_size();
+    sol.textures_->table_bytes += tx->table_bytes;
+    slot.emplace(std::move(tx).value());
+  }
+
+  // Initial patches: plain quads, mesh triangles and textured tiles, in scene order.
+  auto add_patch = [&](const std::array<Vec3, 4>& corners, bool triangle, int texture, Rgb albedo, Rgb transmittance,
+                       Rgb emission) {
     Node n;
     n.corners = corners;
     n.triangle = triangle;
     n.area = quad_area(n.corners);
     if (!(n.area > 0)) return;  // degenerate: no area, nothing to exchange
     n.root = static_cast<uint32_t>(sol.nodes_.size());
+    n.texture = int16_t(texture);
+    n.bins = texture >= 0 ? uint16_t(sol.textures_->list[size_t(texture)]->count) : 1;
     n.albedo = albedo;
+    n.transmittance = transmittance;
     n.emitted_exitance = emission * kPi;
     n.exitance = {n.emitted_exitance, Rgb()};
-    Solver::init_geometry(n, corners);
-    sol.nodes_.push_back(n);
+    RadiositySolver::init_geometry(n, corners);
+    const uint32_t id = solver.push_node(n);
+    if (texture < 0) *solver.radiance(id, 0) = emission;
   };
   for (const SceneObject& obj : scene.objects) {
     if (obj.type == ObjectType::kMesh) {
@@ -391,35 +689,80 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
       auto mesh = load_mesh(obj.file);
       if (!mesh) return error("{}: {}: {}", source, obj.location, mesh.message());
       for (size_t t = 0; t < mesh->triangle_count(); ++t) {
-        Rgb albedo, emission;
+        Rgb albedo, transmittance, emission;
         if (obj.material >= 0) {
           const SceneMaterial& m = scene.materials[size_t(obj.material)];
           albedo = m.albedo;
           emission = m.emission;
         } else {
           const MeshMaterial& m = mesh->materials[mesh->face_materials[t]];
-          if (m.transmittance.max_component() > 0)
-            return error("{}: {}: material '{}' of {} transmits light, which --method radiosity does not support yet",
-                         source, obj.location, m.name, obj.file.string());
           albedo = m.reflectance;
+          transmittance = m.transmittance;
           emission = m.emission;
         }
         const Vec3 p0 = mesh->positions[mesh->indices[3 * t]];
         const Vec3 p1 = mesh->positions[mesh->indices[3 * t + 1]];
         const Vec3 p2 = mesh->positions[mesh->indices[3 * t + 2]];
-        add_patch({p0, p1, p2, p2}, true, albedo, emission);
+        add_patch({p0, p1, p2, p2}, true, -1, albedo, transmittance, emission);
       }
       continue;
     }
-    if (obj.texture >= 0)
-      return error("{}: {}: textured quads are not yet supported by --method radiosity", source, obj.location);
+    if (obj.texture >= 0) {
+      // m x n tiles, each one period of the sample (DESIGN §2).
+      const float m = float(obj.repeat_m), nn = float(obj.repeat_n);
+      for (int j = 0; j < obj.repeat_n; ++j)
+        for (int i = 0; i < obj.repeat_m; ++i) {
+          const float u0 = float(i) / m, u1 = float(i + 1) / m, v0 = float(j) / nn, v1 = float(j + 1) / nn;
+          add_patch({bilerp(obj.vertices, u0, v0), bilerp(obj.vertices, u1, v0), bilerp(obj.vertices, u1, v1),
+                     bilerp(obj.vertices, u0, v1)},
+                    false, obj.texture, Rgb(), Rgb(), Rgb());
+        }
+      continue;
+    }
     if (obj.material < 0 || size_t(obj.material) >= scene.materials.size())
       return error("{}: {}: a plain quad needs a material for --method radiosity", source, obj.location);
     const SceneMaterial& m = scene.materials[size_t(obj.material)];
-    add_patch(obj.vertices, false, m.albedo, m.emission);
+    add_patch(obj.vertices, false, -1, m.albedo, Rgb(), m.emission);
   }
   sol.patch_count_ = sol.nodes_.size();
   if (sol.patch_count_ == 0) return error("{}: the scene has no surfaces with area for radiosity", source);
+
+  // Two triangles per quad patch, one per triangle patch, for the visibility rays
+  // and the preview; prim_patch_ maps a primitive to its patch, prim_second_ marks
+  // a quad's second triangle (v0, v2, v3).
+  auto device = RayDevice::create();
+  if (!device) return device.status();
+  sol.patch_rays_ = std::make_shared<RayScene>(*device);
+  {
+    std::vector<Vec3> positions;
+    std::vector<uint32_t> indices;
+    for (size_t p = 0; p < sol.patch_count_; ++p) {
+      const auto base = static_cast<uint32_t>(positions.size());
+      const auto& q = sol.nodes_[p].corners;
+      if (sol.nodes_[p].triangle) {
+        positions.insert(positions.end(), {q[0], q[1], q[2]});
+        indices.insert(indices.end(), {base, base + 1, base + 2});
+        sol.prim_patch_.push_back(uint32_t(p));
+        sol.prim_second_.push_back(0);
+      } else {
+        positions.insert(positions.end(), {q[0], q[1], q[2], q[3]});
+        indices.insert(indices.end(), {base, base + 1, base + 2, base, base + 2, base + 3});
+        sol.prim_patch_.insert(sol.prim_patch_.end(), {uint32_t(p), uint32_t(p)});
+        sol.prim_second_.insert(sol.prim_second_.end(), {0, 1});
+      }
+    }
+    auto id = sol.patch_rays_->add_triangles(positions, indices);
+    if (!id) return id.status();
+  }
+  LOOM_RETURN_IF_ERROR(sol.patch_rays_->commit());
+  Vec3 lo = sol.nodes_[0].corners[0], hi = lo;
+  for (size_t p = 0; p < sol.patch_count_; ++p)
+    for (const Vec3& c : sol.nodes_[p].corners) {
+      lo = min(lo, c);
+      hi = max(hi, c);
+    }
+  sol.scale_ = std::max(length(hi - lo), 1e-6f);
+  const double setup_seconds = phase.seconds();
 
   double total_power = 0;
   float max_emitted = 0;
@@ -430,51 +773,25 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
   const double threshold = options.eps * total_power;
   const float floor = std::max(1e-6f * max_emitted, std::numeric_limits<float>::min());
 
-  // Two triangles per quad patch, one per triangle patch, for the visibility rays
-  // and the preview; prim_patch_ maps a primitive to its patch.
-  auto device = RayDevice::create();
-  if (!device) return device.status();
-  sol.patch_rays_ = std::make_shared<RayScene>(*device);
-  std::vector<Vec3> positions;
-  std::vector<uint32_t> indices;
-  for (size_t p = 0; p < sol.patch_count_; ++p) {
-    const auto base = static_cast<uint32_t>(positions.size());
-    const auto& q = sol.nodes_[p].corners;
-    if (sol.nodes_[p].triangle) {
-      positions.insert(positions.end(), {q[0], q[1], q[2]});
-      indices.insert(indices.end(), {base, base + 1, base + 2});
-      sol.prim_patch_.push_back(uint32_t(p));
-    } else {
-      positions.insert(positions.end(), {q[0], q[1], q[2], q[3]});
-      indices.insert(indices.end(), {base, base + 1, base + 2, base, base + 2, base + 3});
-      sol.prim_patch_.insert(sol.prim_patch_.end(), {uint32_t(p), uint32_t(p)});
-    }
-  }
-  auto id = sol.patch_rays_->add_triangles(positions, indices);
-  if (!id) return id.status();
-  LOOM_RETURN_IF_ERROR(sol.patch_rays_->commit());
-  Vec3 lo = sol.nodes_[0].corners[0], hi = lo;
-  for (size_t p = 0; p < sol.patch_count_; ++p)
-    for (const Vec3& c : sol.nodes_[p].corners) {
-      lo = min(lo, c);
-      hi = max(hi, c);
-    }
-  const float scale = std::max(length(hi - lo), 1e-6f);
-
   tbb::task_arena arena(options.threads > 0 ? options.threads : tbb::task_arena::automatic);
-  Solver solver(*sol.patch_rays_, scale, options, sol.nodes_);
   solver.links.resize(sol.nodes_.size());
+  double link_seconds = 0, solve_seconds = 0;
   arena.execute([&] {
     // Initial links between every pair of patches that can see each other, refined
     // against the emission alone; later sweeps refine again as radiosity builds up.
+    phase.reset();
     for (uint32_t r = 0; r < sol.patch_count_; ++r)
       for (uint32_t e = 0; e < sol.patch_count_; ++e)
         if (r != e) solver.refine_into(r, solver.make_link(r, e), threshold);
+    link_seconds += phase.seconds();
     for (int it = 0; it < options.iterations; ++it) {
+      phase.reset();
       const bool refined = it > 0 && solver.refine_all(threshold);
+      link_seconds += phase.seconds();
+      phase.reset();
       solver.gather();
-      double change = 0;
-      for (uint32_t p = 0; p < sol.patch_count_; ++p) solver.push_pull(p, {Rgb(), Rgb()}, floor, change);
+      const double change = solver.push_pull_all(floor);
+      solve_seconds += phase.seconds();
       sol.iterations = it + 1;
       sol.max_change = change;
       if (!refined && change < options.tolerance) break;
@@ -482,52 +799,62 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
   });
 
   sol.link_count = 0;
-  size_t leaves = 0;
+  size_t leaves = 0, from_emitters = 0, through_holes = 0;
+  // Power leaving and arriving over all leaves (channel mean): equal in a closed
+  // scene, so their ratio measures the transfers' missing (or extra) form factor.
+  double outgoing_power = 0, incoming_power = 0;
   for (size_t n = 0; n < sol.nodes_.size(); ++n) {
     sol.link_count += solver.links[n].size();
-    if (sol.nodes_[n].first_child < 0) ++leaves;
+    for (const Link& l : solver.links[n]) {
+      if (sol.nodes_[l.emitter].emitted_exitance.max_component() > 0) ++from_emitters;
+      if (l.through_holes) ++through_holes;
+    }
+    if (sol.nodes_[n].first_child >= 0) continue;
+    ++leaves;
+    const Node& leaf = sol.nodes_[n];
+    outgoing_power += double(leaf.area) * double((leaf.exitance[0] + leaf.exitance[1]).mean());
+    incoming_power += double(leaf.area) * double((leaf.irradiance[0] + leaf.irradiance[1]).mean());
   }
-
+  uint64_t link_bytes = 0;
+  for (const auto& l : solver.links) link_bytes += l.capacity() * sizeof(Link) + sizeof(l);
+  const uint64_t node_bytes = sol.nodes_.capacity() * sizeof(Node);
+  const uint64_t radiance_bytes = sol.radiance_.capacity() * sizeof(Rgb) * 2;  // radiances and gathered
 
   sol.solve_seconds = timer.seconds();
+  size_t textured_patches = 0;
+  for (size_t p = 0; p < sol.patch_count_; ++p) textured_patches += sol.nodes_[p].texture >= 0 ? 1 : 0;
   stats.set("radiosity/patches", sol.patch_count_);
+  stats.set("radiosity/textured_patches", textured_patches);
+  stats.set("radiosity/sub_patches", sol.nodes_.size() - sol.patch_count_);
   stats.set("radiosity/nodes", sol.nodes_.size());
   stats.set("radiosity/leaves", leaves);
   stats.set("radiosity/links", sol.link_count);
+  stats.set("radiosity/links_by_kind/from_emitters", from_emitters);
+  stats.set("radiosity/links_by_kind/through_holes", through_holes);
   stats.set("radiosity/iterations", sol.iterations);
   stats.set("radiosity/max_change", sol.max_change);
-  stats.set("radiosity/shadow_rays", solver.shadow_rays);
+  stats.set("radiosity/visibility_rays", solver.visibility_rays);
+  stats.set("radiosity/power/outgoing_w", outgoing_power);
+  stats.set("radiosity/power/incoming_w", incoming_power);
+  stats.set("memory/radiosity/nodes_bytes", node_bytes);
+  stats.set("memory/radiosity/radiance_bytes", radiance_bytes);
+  stats.set("memory/radiosity/links_bytes", link_bytes);
+  stats.set("memory/radiosity/solver_bytes", node_bytes + radiance_bytes + link_bytes);
+  stats.set("memory/packs/mapped_bytes", sol.textures_->mapped_bytes);
+  stats.set("memory/packs/tables_bytes", sol.textures_->table_bytes);
+  stats.set("time/radiosity/setup_s", setup_seconds);
+  stats.set("time/radiosity/link_s", link_seconds);
+  stats.set("time/radiosity/solve_s", solve_seconds);
   stats.set("time/radiosity_s", sol.solve_seconds);
   return sol;
 }
-
-namespace {
-
-// Inverts the bilinear map of `q` at a point on (or near) it by Gauss-Newton.
-Vec2 invert_bilinear(const std::array<Vec3, 4>& q, Vec3 p) {
-  float u = 0.5f, v = 0.5f;
-  for (int it = 0; it < 10; ++it) {
-    const Vec3 r = bilerp(q, u, v) - p;
-    const Vec3 du = bilerp_du(q, v), dv = bilerp_dv(q, u);
-    const float a = dot(du, du), b = dot(du, dv), c = dot(dv, dv);
-    const float g0 = dot(du, r), g1 = dot(dv, r);
-    const float det = a * c - b * b;
-    if (!(std::fabs(det) > 0)) break;
-    u -= (c * g0 - b * g1) / det;
-    v -= (a * g1 - b * g0) / det;
-    u = std::clamp(u, 0.0f, 1.0f);
-    v = std::clamp(v, 0.0f, 1.0f);
-  }
-  return {u, v};
-}
-
-}  // namespace
 
 Image render_radiosity_preview(const RadiositySolution& solution, const SceneCamera& camera, int width, int height,
                                int grid) {
   Image image(width, height);
   const PinholeCamera cam(camera, width, height);
   const int cells = std::max(grid, 1);
+  const auto& nodes = solution.nodes_;
   tbb::parallel_for(tbb::blocked_range<int>(0, height), [&](const tbb::blocked_range<int>& rows) {
     enable_flush_denormals();
     for (int y = rows.begin(); y != rows.end(); ++y)
@@ -536,23 +863,24 @@ Image render_radiosity_preview(const RadiositySolution& solution, const SceneCam
         for (int s = 0; s < cells * cells; ++s) {
           const float px = float(x) + (float(s % cells) + 0.5f) / float(cells);
           const float py = float(y) + (float(s / cells) + 0.5f) / float(cells);
-          const Ray ray = cam.ray(px, py);
-          const Hit hit = solution.patch_rays_->intersect(ray);
-          if (!hit.valid()) continue;
-          const uint32_t patch = solution.prim_patch_[hit.prim_id];
-          Vec2 uv;
-          if (solution.nodes_[patch].triangle) {
-            // Barycentrics (b1, t) of p1, p2: P(u, v) = p0 + u (1 - v) e1 + v e2.
-            const float t = std::clamp(hit.v, 0.0f, 1.0f);
-            const float b1 = std::clamp(hit.u, 0.0f, 1.0f);
-            uv = {t < 1 ? std::clamp(b1 / (1 - t), 0.0f, 1.0f) : 0.0f, t};
-          } else {
+          Ray ray = cam.ray(px, py);
+          const float step = 1e-5f * solution.scale_ / std::max(length(ray.dir), 1e-30f);
+          float throughput = 1;
+          for (int k = 0; k < kMaxTextureCrossings && throughput > 1e-4f; ++k) {
+            const Hit hit = solution.patch_rays_->intersect(ray);
+            if (!hit.valid()) break;
+            const uint32_t patch = solution.prim_patch_[hit.prim_id];
+            const Node& root = nodes[patch];
             const Vec3 p = ray.origin + ray.dir * hit.t;
-            uv = invert_bilinear(solution.nodes_[patch].corners, p);
+            const Vec2 uv = root_uv(root, hit, solution.prim_second_[hit.prim_id] != 0, p);
+            const uint32_t leaf = solution.leaf_at(patch, uv.x, uv.y);
+            const int side = dot(nodes[leaf].normal, ray.dir) < 0 ? 0 : 1;
+            sum += solution.radiance_toward(leaf, side, -ray.dir) * throughput;
+            if (root.texture < 0) break;
+            throughput *= solution.textures_->list[size_t(root.texture)]->transparency_at(uv.x, uv.y,
+                                                                                         to_local(root, ray.dir));
+            ray.tmin = hit.t + step + 1e-6f * hit.t;
           }
-          const auto& leaf = solution.nodes_[solution.leaf_at(patch, uv.x, uv.y)];
-          const int side = dot(leaf.normal, ray.dir) < 0 ? 0 : 1;
-          sum += leaf.exitance[size_t(side)] * kInvPi;
         }
         image.pixels()[size_t(y) * size_t(width) + size_t(x)] = sum / float(cells * cells);
       }

@@ -1,23 +1,37 @@
-// Hierarchical radiosity for plain scenes (DESIGN §6, paper §3), first slice:
-// untextured two-sided Lambertian quads and mesh triangles, no clustering, no
-// hemispheres.
+// Directional hierarchical radiosity (DESIGN §6, paper §3) over plain and
+// textured scenes.
 //
-// Every plain quad is one initial patch (its bilinear map P(u, v) over the four
-// corners), and so is every mesh triangle (p0, p1, p2), as the degenerate quad
-// (p0, p1, p2, p2): P(u, v) = p0 + u (1 - v) (p1 - p0) + v (p2 - p0), front
-// (p1 - p0) x (p2 - p0) as its winding, material from the scene's override or the
-// mesh file's own (transmitting mesh materials are refused). Sub-patches split a
-// patch by a quadtree at the bilinear midpoints; a triangle's cells are trapezoids
-// with their exact areas, and its transfers weight its quadrants by area. Each
-// (sub)patch holds two radiosities (exitance, W/m^2, radiance = B / pi), one per
-// side, as the path tracer's two-sided surfaces need: light arriving on a side is
-// reflected (albedo) back to that side only; emission leaves the front only.
-// Transfers use the disk approximation of DESIGN §6 between up to four sub-disks
-// of the emitter and four points of the receiver, times a visibility fraction from
-// jittered Embree shadow rays. Links are refined by a BFA oracle, the solution is
-// Jacobi gathering with push-pull after each sweep.
+// Initial patches: every plain quad (its bilinear map P(u, v) over the four
+// corners), every mesh triangle (p0, p1, p2) as the degenerate quad
+// (p0, p1, p2, p2): P(u, v) = p0 + u (1 - v) (p1 - p0) + v (p2 - p0), and every
+// tile of a textured quad: a quad with repeat (m, n) gives m x n patches, tile
+// (i, j) covering [i/m, (i+1)/m] x [j/n, (j+1)/n] of the quad, exactly one period
+// of its sample (DESIGN §2). Sub-patches split a patch by a quadtree at the
+// bilinear midpoints, so a tile's sub-patch at depth d is exactly cell
+// (floor(u 2^d), floor(v 2^d)) of pyramid level d; below the pyramid's bottom it
+// keeps the bottom level's cell.
 //
-// Not yet: textured quads (refused), clustering, final gathering.
+// Each (sub)patch stores its outgoing radiance per side: one value for a plain
+// Lambertian patch (two-sided, reflecting albedo and diffusely transmitting the
+// mesh material's transmittance), a hemisphere per side in the pack's bin layout
+// for a textured one (common/bins.h, in the tile's frame: x along the quad's
+// v0->v1, z its normal). Light a textured patch receives from incident bin i on
+// side s leaves by BRDF_s(cell, i, o) on side s and BTDF_s(cell, i, o) on the
+// other; the fraction transparency_s(cell, i) crosses it untouched, which is how
+// visibility rays see it: every textured patch a ray crosses attenuates it by
+// its transparency in the crossing direction (finest level, the cell crossed).
+//
+// A link carries light from an emitter element to a receiver: for up to four
+// disks of the emitter (its quadrants, using the quadrant sub-patches' own
+// radiance once they exist) and four points of the receiver, the disk form
+// factor A cos cos / (pi r^2 + A) of DESIGN §6, per (receiver side, emitter
+// side) class, times a visibility fraction from jittered rays. The emitter's
+// radiance is read in the bin toward the receiver and lands in the receiver's
+// bin toward the emitter. Links are refined by a BFA oracle (the power a link
+// carries against eps times the scene's emitted power); the solution is Jacobi
+// gathering with push-pull after each sweep: irradiance a node gathered is
+// pushed down unchanged (per incident bin), radiance pulled up as the
+// area-weighted mean of the children.
 #pragma once
 
 #include <array>
@@ -31,28 +45,30 @@
 #include "common/stats.h"
 #include "common/status.h"
 #include "formats/scene.h"
-#include "renderer/render_scene.h"
 
 namespace loom::render {
 
 struct RadiosityOptions {
-  // BFA oracle: a link is refined while B_emitter * F * A_receiver exceeds
-  // eps times the scene's total emitted power (so eps has no unit).
+  // BFA oracle: a link is refined while the power it carries onto its receiver
+  // exceeds eps times the scene's total emitted power (so eps has no unit).
   double eps = 1e-3;
   int max_depth = 6;            // quadtree depth below an initial patch
   double min_area_fraction = 0; // sub-patches no smaller than this fraction of their root's area
   int iterations = 100;         // safety limit on gather sweeps
-  double tolerance = 1e-4;      // stop when no leaf's radiosity changes by more than this (relative)
-  int visibility_rays = 8;      // shadow rays per link between jittered points (0: assume visible)
+  double tolerance = 1e-4;      // stop when no leaf's exitance changes by more than this (relative)
+  int visibility_rays = 8;      // rays per link between jittered points (0: assume visible)
   uint64_t seed = 1;
   int threads = 0;              // 0: all cores
 };
 
 inline constexpr int kMaxRadiosityDepth = 12;
 inline constexpr int kMaxVisibilityRays = 256;
+// Textured patches a visibility or view ray may cross before it counts as blocked.
+inline constexpr int kMaxTextureCrossings = 32;
 
 // One leaf of a patch's quadtree: the (u, v) square it covers on its root, its
-// corners, and its outgoing radiance on either side (emission included).
+// corners, and its hemispherical mean outgoing radiance (exitance / pi) on
+// either side (emission included), and the irradiance arriving on either side.
 struct RadiosityLeaf {
   uint32_t root = 0;                 // index of the initial patch
   float u0 = 0, v0 = 0, size = 1;    // covers [u0, u0+size] x [v0, v0+size] of the root
@@ -62,31 +78,45 @@ struct RadiosityLeaf {
   Rgb irradiance_front, irradiance_back;    // W/m^2 arriving on each side (all levels pushed down)
 };
 
+struct RadiosityTextures;  // the packs a solution reads (radiosity.cpp)
+
 // The solved hierarchy. Node 0..patch_count()-1 are the initial patches, in scene
 // order: each plain quad, each mesh's triangles in file order (those without area
-// are left out).
+// are left out), each textured quad's tiles (i fastest, then j).
 class RadiositySolution {
  public:
   struct Node {
     std::array<Vec3, 4> corners{};
-    Vec3 normal;   // unit front normal at the centre
+    Vec3 normal;    // unit front normal at the centre
+    Vec3 tangent;   // unit, along the root's v0->v1 at the centre: the tile frame's x
     float area = 0;
     bool triangle = false;  // root is a mesh triangle (corners p0, p1, p2, p2)
+    int16_t texture = -1;   // index of the scene texture, or -1 for a plain patch
+    uint16_t bins = 1;      // radiance values per side: 1 plain, N^2 textured
     uint32_t root = 0;
     int depth = 0;
     float u0 = 0, v0 = 0, size = 1;
     int32_t first_child = -1;  // four consecutive nodes, (u, v) order: (0,0) (1,0) (0,1) (1,1)
-    Rgb albedo;
-    Rgb emitted_exitance;        // pi * Le, front side only
-    std::array<Rgb, 2> exitance; // B, front [0] and back [1]
-    std::array<Rgb, 2> gathered; // irradiance gathered by this node's own links
-    std::array<Rgb, 2> irradiance;  // total (gathered + pushed from ancestors)
+    uint64_t offset = 0;       // first of its 2 * bins radiance values (side-major)
+    Rgb albedo;                // plain patches: Lambertian reflectance, both sides
+    Rgb transmittance;         // plain patches: diffuse transmittance to the other side
+    Rgb emitted_exitance;      // pi * Le, front side only
+    std::array<Rgb, 2> exitance;    // B = sum over exit bins of L * projected solid angle, front [0], back [1]
+    std::array<Rgb, 2> irradiance;  // total arriving (gathered + pushed from ancestors), per side
   };
+
+  RadiositySolution();
+  ~RadiositySolution();
+  RadiositySolution(RadiositySolution&&) noexcept;
+  RadiositySolution& operator=(RadiositySolution&&) noexcept;
 
   size_t patch_count() const { return patch_count_; }
   const std::vector<Node>& nodes() const { return nodes_; }
-  // Area-weighted mean radiance over a patch's leaves, side 0 front, 1 back.
+  // Area-weighted mean radiance (exitance / pi) over a patch's leaves, side 0 front, 1 back.
   Rgb patch_radiance(size_t patch, int side) const;
+  // A node's outgoing radiance on `side` in the direction `world_dir` (unit,
+  // pointing away from the surface on that side); plain patches ignore the direction.
+  Rgb radiance_toward(uint32_t node, int side, Vec3 world_dir) const;
   std::vector<RadiosityLeaf> leaves() const;
   // The leaf of `patch` containing (u, v) in [0,1]^2.
   uint32_t leaf_at(size_t patch, float u, float v) const;
@@ -99,22 +129,28 @@ class RadiositySolution {
  private:
   friend Result<RadiositySolution> solve_radiosity(const Scene&, const RadiosityOptions&, Stats&);
   friend Image render_radiosity_preview(const RadiositySolution&, const SceneCamera&, int, int, int);
+  friend class RadiositySolver;
   std::vector<Node> nodes_;
+  std::vector<Rgb> radiance_;   // per node, at Node::offset: side 0 bins, then side 1 bins
   size_t patch_count_ = 0;
-  std::shared_ptr<RayScene> patch_rays_;   // the initial patches' triangles, for the preview
-  std::vector<uint32_t> prim_patch_;        // patch_rays_ primitive -> initial patch
+  float scale_ = 1;             // bounding-box diagonal of the patches
+  std::shared_ptr<RadiosityTextures> textures_;
+  std::shared_ptr<RayScene> patch_rays_;   // the initial patches' triangles
+  std::vector<uint32_t> prim_patch_;       // patch_rays_ primitive -> initial patch
+  std::vector<uint8_t> prim_second_;       // 1: the primitive is its quad's triangle (v0, v2, v3)
 };
 
-// Solves the scene. Refuses textured quads and transmitting mesh materials with
-// a Status; meshes are loaded here (errors name the file). Visibility rays run
-// against the patches themselves. Fills `stats` with
-// radiosity/{patches,nodes,leaves,links,iterations,max_change,shadow_rays} and time/radiosity_s.
+// Solves the scene. Packs are opened and their tables checked here, meshes
+// loaded (errors name the file). Visibility rays run against the initial
+// patches themselves. Fills `stats` with radiosity/... (patches, sub-patches,
+// leaves, links by kind, iterations, memory) and time/radiosity/... per phase.
 Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOptions& options, Stats& stats);
 
-// Flat-shaded picture of a solution: per pixel, the mean over a grid x grid of
-// sub-pixel rays (the path tracer's box filter) of the radiance of the leaf each ray
-// hits, on the side facing the camera (emission included); 0 on a miss. Pixels on
-// the edge of a bright emitter need a fine grid to match a reference's coverage.
+// Direct view of a solution: per pixel, the mean over a grid x grid of sub-pixel
+// rays (the path tracer's box filter) of the radiance each ray meets: at every
+// textured patch it crosses, that patch's outgoing radiance toward the camera
+// (its hemisphere bin), then on through its holes by the transparency; at the
+// first plain patch, its radiance on the side facing the camera. 0 on a miss.
 Image render_radiosity_preview(const RadiositySolution& solution, const SceneCamera& camera, int width, int height,
                                int grid = 4);
 

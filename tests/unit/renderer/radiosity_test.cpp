@@ -92,7 +92,7 @@ TEST(RadiosityFurnace, EveryPatchReachesLeOverOneMinusAlbedo) {
 // its MTL giving albedo a (Kd) and emission Le (Ke). Each triangle is a degenerate
 // bilinear patch, so this checks its exact cell areas, the area-weighted quadrants
 // of its transfers and its winding (front inward, emission front only).
-Scene mesh_furnace_scene(const std::string& stem, float albedo, float emission) {
+Scene mesh_furnace_scene(const std::string& stem, float albedo, float emission, float transmittance = 0) {
   const std::string dir = ::testing::TempDir();
   {
     std::ofstream obj(dir + "/" + stem + ".obj");
@@ -103,6 +103,7 @@ Scene mesh_furnace_scene(const std::string& stem, float albedo, float emission) 
         << "f 1 5 6 2\nf 4 3 7 8\nf 5 8 7 6\nf 1 2 3 4\nf 1 4 8 5\nf 2 6 7 3\n";
     std::ofstream mtl(dir + "/" + stem + ".mtl");
     mtl << "newmtl wall\nKd " << albedo << "\nKe " << emission << "\n";
+    if (transmittance > 0) mtl << "Tf " << transmittance << "\n";
   }
   const std::string text = R"({
     "camera": {"eye": [0.5, 0.5, 0.5], "look_at": [0.9, 0.6, 0.7], "fov_y_deg": 120, "width": 8, "height": 8},
@@ -168,24 +169,23 @@ TEST(RadiosityMeshFurnace, EveryTriangleReachesLeOverOneMinusAlbedo) {
 }
 
 // Radiosity has no transmission yet: a mesh material with Tf is refused, by name.
-TEST(RadiosityScene, RefusesTransmittingMeshMaterials) {
-  const std::string dir = ::testing::TempDir();
-  {
-    std::ofstream obj(dir + "/sheet.obj");
-    obj << "mtllib sheet.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl leaf\nf 1 2 3\n";
-    std::ofstream mtl(dir + "/sheet.mtl");
-    mtl << "newmtl leaf\nKd 0.3\nTf 0.4\n";
+// Thin sheets transmit diffusely: the furnace's walls with albedo a and
+// transmittance t. Inside, nothing changes (Le / (1 - a)); the outside of a convex
+// box sees no other wall, so a wall's back leaves t E_in / pi = t Le / (1 - a).
+// The back carries the form-factor sum's error delta undamped (E_in = pi L_in
+// (1 + delta)); the triangle walls' per-patch delta reaches ~1.3% at this eps
+// (FormFactorsOfATriangleBoxSumToOne), so 2%; inside it is damped by a, so 1%.
+TEST(RadiosityMeshFurnace, TransmittingWallsLeakTheirTransmittanceOutside) {
+  const float albedo = 0.5f, le = 1.0f, transmittance = 0.3f;
+  const Scene scene = mesh_furnace_scene("furnace_t03", albedo, le, transmittance);
+  const RadiositySolution sol = solve_or_die(scene, mesh_furnace_options());
+  ASSERT_EQ(sol.patch_count(), 12u);
+  const double inside = double(le) / (1.0 - double(albedo));
+  for (size_t p = 0; p < sol.patch_count(); ++p) {
+    EXPECT_NEAR(double(sol.patch_radiance(p, 0).mean()), inside, 0.01 * inside) << "patch " << p;
+    EXPECT_NEAR(double(sol.patch_radiance(p, 1).mean()), transmittance * inside, 0.02 * transmittance * inside)
+        << "patch " << p;
   }
-  const std::string text = R"({
-    "camera": {"eye": [0, 0, 5], "look_at": [0, 0, 0]},
-    "objects": [{"type": "mesh", "file": "sheet.obj"}]})";
-  auto scene = parse_scene(text, "sheet.json", dir);
-  ASSERT_TRUE(scene.is_ok()) << scene.message();
-  Stats stats;
-  auto sol = solve_radiosity(*scene, RadiosityOptions{}, stats);
-  ASSERT_FALSE(sol.is_ok());
-  EXPECT_NE(sol.message().find("'leaf'"), std::string::npos) << sol.message();
-  EXPECT_NE(sol.message().find("transmits light"), std::string::npos) << sol.message();
 }
 
 TEST(RadiosityScene, RefusesAbsurdOptions) {
