@@ -139,6 +139,49 @@ Vec2 root_uv(const Node& root, const Hit& hit, bool second, Vec3 point) {
   return invert_bilinear(root.corners, point, guess);
 }
 
+// Form factor from a differential area at x (unit normal n) to the part of the
+// planar polygon `poly` above x's tangent plane (where n points), by Lambert's
+// formula: F = |sum over edges of angle(R_i, R_i+1) n . unit(R_i x R_i+1)| / (2 pi),
+// R_i = poly_i - x. Exact for an unoccluded polygon; never above 1.
+float point_polygon_form_factor(Vec3 x, Vec3 n, const std::array<Vec3, 4>& poly) {
+  // Sutherland-Hodgman against the plane: a convex quad keeps at most 5 corners.
+  // Corners on the plane belong to the part kept (they shape it, at zero cosine);
+  // a polygon with nothing strictly above the plane subtends nothing.
+  // Heights within float noise of the plane (corners of neighbours that share
+  // the plane, computed from other maps) count as on it: the noise is a few ulps
+  // of the coordinates' magnitude.
+  float magnitude = std::max({std::fabs(x.x), std::fabs(x.y), std::fabs(x.z)});
+  std::array<float, 4> h;
+  for (size_t i = 0; i < 4; ++i) {
+    const Vec3& p = poly[i];
+    magnitude = std::max({magnitude, std::fabs(p.x), std::fabs(p.y), std::fabs(p.z)});
+    h[i] = dot(p - x, n);
+  }
+  for (float& v : h)
+    if (std::fabs(v) <= 4e-6f * magnitude) v = 0;
+  std::array<Vec3, 8> kept;
+  int count = 0;
+  bool above = false;
+  for (int i = 0; i < 4; ++i) {
+    const Vec3 a = poly[size_t(i)] - x, b = poly[size_t((i + 1) % 4)] - x;
+    const float ha = h[size_t(i)], hb = h[size_t((i + 1) % 4)];
+    above |= ha > 0;
+    if (ha >= 0) kept[size_t(count++)] = a;
+    if ((ha > 0 && hb < 0) || (ha < 0 && hb > 0)) kept[size_t(count++)] = a + (b - a) * (ha / (ha - hb));
+  }
+  if (!above) return 0.0f;
+  if (count < 3) return 0.0f;
+  float sum = 0;
+  for (int i = 0; i < count; ++i) {
+    const Vec3 a = kept[size_t(i)], b = kept[size_t((i + 1) % count)];
+    const Vec3 c = cross(a, b);
+    const float len = length(c);
+    if (!(len > 0)) continue;
+    sum += std::atan2(len, dot(a, b)) * dot(c, n) / len;
+  }
+  return std::min(std::fabs(sum) * (0.5f * kInvPi), 1.0f);
+}
+
 // Links between elements whose depths sum to less than this are refined on their
 // unoccluded transfer when no visibility ray gets through.
 constexpr int kCoarseDepth = 4;
@@ -198,7 +241,10 @@ class RadiositySolver {
     n.area = quad_area(n.corners);
     const float uc = n.u0 + 0.5f * n.size, vc = n.v0 + 0.5f * n.size;
     const Vec3 du = bilerp_du(root_corners, vc);
-    n.normal = normalize(cross(du, bilerp_dv(root_corners, uc)));
+    // A triangle's cells all lie in its plane: its exact normal, not the map's
+    // derivatives (which vanish at the collapsed corner).
+    n.normal = n.triangle ? normalize(cross(root_corners[1] - root_corners[0], root_corners[2] - root_corners[0]))
+                          : normalize(cross(du, bilerp_dv(root_corners, uc)));
     // Gram-Schmidt, so the tile frame stays orthonormal on skewed quads.
     Vec3 t = du - n.normal * dot(du, n.normal);
     if (!(length(t) > 0)) t = Frame::from_normal(n.normal).s;
@@ -279,8 +325,9 @@ class RadiositySolver {
     return c;
   }
 
-  // The disk approximation of DESIGN §6 between the receiver's four quadrant
-  // centres and the emitter's four quadrant disks, times the visibility fraction.
+  // The unoccluded transfer from the emitter's four quadrants to the receiver's
+  // four quadrant centres (exact point-to-polygon form factors, or the disk
+  // approximation of DESIGN §6), times the visibility fraction.
   Link make_link(uint32_t receiver, uint32_t emitter) {
     const Node& r = nodes_[receiver];
     const Node& e = nodes_[emitter];
@@ -288,9 +335,25 @@ class RadiositySolver {
     link.emitter = emitter;
     const std::array<Vec3, 4>& rq = nodes_[r.root].corners;
     const std::array<Vec3, 4>& eq = nodes_[e.root].corners;
+    std::array<std::array<Vec3, 4>, 4> cells;  // the emitter's quadrants, as polygons
+    if (options_.form_factors == FormFactorRule::kPolygon)
+      for (int ei = 0; ei < 4; ++ei) {
+        const float h = 0.5f * e.size;
+        const float u0 = e.u0 + float(ei & 1) * h, v0 = e.v0 + float(ei >> 1) * h;
+        cells[size_t(ei)] = {bilerp(eq, u0, v0), bilerp(eq, u0 + h, v0), bilerp(eq, u0 + h, v0 + h),
+                             bilerp(eq, u0, v0 + h)};
+      }
     for (int ri = 0; ri < 4; ++ri) {
       const Quadrant rqd = quadrant_of(r, ri);
       const Vec3 x = bilerp(rq, rqd.u, rqd.v);
+      if (options_.form_factors == FormFactorRule::kPolygon) {
+        const int b = dot(e.normal, x - e.corners[0]) >= 0 ? 0 : 1;
+        for (int ei = 0; ei < 4; ++ei) {
+          link.transfer[ei][0][b] += rqd.weight * point_polygon_form_factor(x, r.normal, cells[size_t(ei)]);
+          link.transfer[ei][1][b] += rqd.weight * point_polygon_form_factor(x, -r.normal, cells[size_t(ei)]);
+        }
+        continue;
+      }
       for (int ei = 0; ei < 4; ++ei) {
         const Quadrant eqd = quadrant_of(e, ei);
         const float disk_area = eqd.weight * e.area;

@@ -24,8 +24,10 @@
 // A link carries light from an emitter element to a receiver: for up to four
 // disks of the emitter (its quadrants, using the quadrant sub-patches' own
 // radiance once they exist) and four points of the receiver, the disk form
-// factor A cos cos / (pi r^2 + A) of DESIGN §6, per (receiver side, emitter
-// side) class, times a visibility fraction from jittered rays. The emitter's
+// factor from each emitter quadrant (exact point-to-polygon form factors by
+// default, the disk approximation A cos cos / (pi r^2 + A) of DESIGN §6 on
+// request: FormFactorRule), per (receiver side, emitter side) class, times a
+// visibility fraction from jittered rays. The emitter's
 // radiance is read in the bin toward the receiver and lands in the receiver's
 // bin toward the emitter. Links are refined by a BFA oracle (the power a link
 // carries against eps times the scene's emitted power); the solution is Jacobi
@@ -48,6 +50,17 @@
 
 namespace loom::render {
 
+// How a link's unoccluded transfer is computed, from the emitter's four quadrants
+// to four points of the receiver:
+// - kPolygon: the exact form factor from each point to each quadrant (Lambert's
+//   formula, clipped to the point's side of its plane). Exact for unoccluded
+//   points, never above 1, and close pairs (patches sharing an edge) are right.
+// - kDisk: the paper's disk approximation A cos cos / (pi r^2 + A) (DESIGN §6).
+//   It under-estimates close pairs: in a closed room 4% of the power leaving the
+//   leaves does not arrive anywhere at eps 1e-3, 1.2% at 1e-5 (README), which
+//   darkens the indirect light; over-estimates at hinges (up to 0.62 pi L).
+enum class FormFactorRule { kPolygon, kDisk };
+
 struct RadiosityOptions {
   // BFA oracle: a link is refined while the power it carries onto its receiver
   // exceeds eps times the scene's total emitted power (so eps has no unit).
@@ -57,6 +70,7 @@ struct RadiosityOptions {
   int iterations = 100;         // safety limit on gather sweeps
   double tolerance = 1e-4;      // stop when no leaf's exitance changes by more than this (relative)
   int visibility_rays = 8;      // rays per link between jittered points (0: assume visible)
+  FormFactorRule form_factors = FormFactorRule::kPolygon;
   uint64_t seed = 1;
   int threads = 0;              // 0: all cores
 };

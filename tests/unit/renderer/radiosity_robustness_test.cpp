@@ -235,7 +235,9 @@ TEST(RadiosityRobustness, TinyAndSliverPatchesStayFiniteAndBounded) {
               sol.leaves().size(), max_radiance, radiance_bound, max_irradiance, kPiD * max_radiance,
               max_small_irradiance, kPiD * double(kSmallLe), sol.iterations, sol.solve_seconds);
   EXPECT_LE(max_radiance, radiance_bound);
-  EXPECT_LE(max_irradiance, kPiD * max_radiance);
+  // A tiny patch just under the light sees nothing else: its exact form factors
+  // sum to 1 in float arithmetic, so allow float rounding (1e-5) over the bound.
+  EXPECT_LE(max_irradiance, kPiD * max_radiance * (1 + 1e-5));
   // Every small patch faces the light or a lit wall: it is lit, and by no more
   // than a hemisphere of the brightest surface.
   for (size_t p = 7; p < sol.patch_count(); ++p) {
