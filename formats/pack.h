@@ -313,10 +313,13 @@ struct PackOpenOptions {
 // packs are replaced by rename (AtomicFile), which never does that.
 class PackReader {
  public:
-  // Maps `path` and runs every structural check (preamble, version, header
-  // checksum, FlatBuffers verification, header values, each blob's kind, level,
+  // Maps `path` and runs every structural check (preamble, header checksum,
+  // version, FlatBuffers verification, header values, each blob's kind, level,
   // dtype, shape, size, alignment and bounds, no overlaps, no missing or
-  // duplicate blob, zero gaps, no trailing bytes). Blob checksums are not read.
+  // duplicate blob, zero gaps, no trailing bytes). A version outside the range
+  // this build reads is reported as such only under a matching header checksum;
+  // otherwise the file is reported corrupt (header checksum mismatch). Blob
+  // checksums are not read (see verify()).
   static Result<PackReader> open(const std::filesystem::path& path,
                                  const PackOpenOptions& options = {});
 

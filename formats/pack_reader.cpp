@@ -1,11 +1,13 @@
 // PackReader (pack.h): maps a pack read-only, checks its structure at open and
 // each blob's checksum on first use, and hands out zero-copy views.
 //
-// The open-time checks follow the file from the front: preamble, version,
-// header bounds and checksum, FlatBuffers verification, header values, then
-// every blob entry, then the blobs' arrangement (missing, overlapping, gaps,
-// tail). Every size is computed in 64 bits with overflow checks before any
-// byte it covers is touched, so no input makes the reader read out of bounds.
+// The open-time checks follow the file from the front: preamble, header bounds
+// and checksum, version (believed only under a matching header checksum, so a
+// flipped version byte reads as corruption, not as a newer file), FlatBuffers
+// verification, header values, then every blob entry, then the blobs'
+// arrangement (missing, overlapping, gaps, tail). Every size is computed in 64
+// bits with overflow checks before any byte it covers is touched, so no input
+// makes the reader read out of bounds.
 #include <fcntl.h>
 #include <sys/mman.h>
 #include <sys/stat.h>
@@ -97,19 +99,35 @@ struct PackReader::Impl {
 };
 
 Status PackReader::Impl::check_structure() {
-  // Preamble, version.
+  // Preamble, header bounds and checksum, version. The preamble's layout (and
+  // the header checksum's definition) is the same in every format version, so
+  // the checksum tells a flipped byte in the version field from a genuinely
+  // newer or older file: the version is believed only under a matching checksum.
   const std::span<const std::byte, kPackPreambleSize> preamble_bytes(base, kPackPreambleSize);
   const pd::Preamble pre = pd::decode_preamble(preamble_bytes);
   if (pre.magic != pd::kMagic) return fail("not a Loom pack (wrong magic bytes)");
-  if (pre.format_version > kPackFormatVersion)
-    return fail(fmt::format(
-        "format version {} is newer than this build of Loom reads (version {}); update Loom",
-        pre.format_version, kPackFormatVersion));
-  if (pre.format_version < kPackOldestFormatVersion)
-    return fail(fmt::format(
-        "format version {} is older than this build of Loom reads (versions {} to {}); rebake "
-        "the pack",
-        pre.format_version, kPackOldestFormatVersion, kPackFormatVersion));
+  const auto header_end = pd::checked_add(pre.header_offset, pre.header_size);
+  const auto header_checksum_matches = [&] {
+    const std::span<const std::byte> header_bytes(base + pre.header_offset, pre.header_size);
+    return pd::header_checksum(preamble_bytes, header_bytes) == pre.header_checksum;
+  };
+  constexpr std::string_view kChecksumMismatch =
+      "header checksum mismatch: the preamble or header is corrupt";
+  if (pre.format_version > kPackFormatVersion || pre.format_version < kPackOldestFormatVersion) {
+    // Only the rules every version shares: the header lies in the file after
+    // the preamble. Otherwise the bounds checks below say what is wrong.
+    if (pre.header_offset >= kPackPreambleSize && header_end && *header_end <= size) {
+      if (!header_checksum_matches()) return fail(kChecksumMismatch);
+      if (pre.format_version > kPackFormatVersion)
+        return fail(fmt::format(
+            "format version {} is newer than this build of Loom reads (version {}); update Loom",
+            pre.format_version, kPackFormatVersion));
+      return fail(fmt::format(
+          "format version {} is older than this build of Loom reads (versions {} to {}); rebake "
+          "the pack",
+          pre.format_version, kPackOldestFormatVersion, kPackFormatVersion));
+    }
+  }
 
   // Header bounds and checksum.
   const bool truncated = pre.file_size > size;
@@ -121,15 +139,15 @@ Status PackReader::Impl::check_structure() {
   if (pre.header_size < 8 || pre.header_size > pd::kMaxHeaderSize)
     return fail(
         fmt::format("header size {} is out of range [8, {}]", pre.header_size, pd::kMaxHeaderSize));
-  const auto header_end = pd::checked_add(pre.header_offset, pre.header_size);
   if (!header_end || *header_end > size)
     return fail(truncated ? truncated_message
                           : fmt::format("header (offset {}, {} bytes) extends beyond the end of "
                                         "the file ({} bytes)",
                                         pre.header_offset, pre.header_size, size));
+  // Past here the version is in range (out of range, the header lying in the
+  // file, the block above returned; not lying in it, a check above failed).
   const std::span<const std::byte> header_bytes(base + pre.header_offset, pre.header_size);
-  if (pd::header_checksum(preamble_bytes, header_bytes) != pre.header_checksum)
-    return fail("header checksum mismatch: the preamble or header is corrupt");
+  if (!header_checksum_matches()) return fail(kChecksumMismatch);
   if (pre.reserved0 != 0 ||
       std::any_of(pre.reserved_tail.begin(), pre.reserved_tail.end(), [](uint8_t b) { return b; }))
     return fail("reserved preamble bytes are not zero");

@@ -15,6 +15,7 @@
 #include "common/rng.h"
 #include "formats/pack.h"
 #include "renderer/camera.h"
+#include "renderer/form_factor.h"
 #include "renderer/quad_map.h"
 #include "renderer/ray_offset.h"
 
@@ -137,49 +138,6 @@ Vec2 root_uv(const Node& root, const Hit& hit, bool second, Vec3 point) {
   // Exact for parallelograms; a few Newton steps make it exact for any planar quad.
   const Vec2 guess = second ? Vec2{b1, std::min(b1 + b2, 1.0f)} : Vec2{std::min(b1 + b2, 1.0f), b2};
   return invert_bilinear(root.corners, point, guess);
-}
-
-// Form factor from a differential area at x (unit normal n) to the part of the
-// planar polygon `poly` above x's tangent plane (where n points), by Lambert's
-// formula: F = |sum over edges of angle(R_i, R_i+1) n . unit(R_i x R_i+1)| / (2 pi),
-// R_i = poly_i - x. Exact for an unoccluded polygon; never above 1.
-float point_polygon_form_factor(Vec3 x, Vec3 n, const std::array<Vec3, 4>& poly) {
-  // Sutherland-Hodgman against the plane: a convex quad keeps at most 5 corners.
-  // Corners on the plane belong to the part kept (they shape it, at zero cosine);
-  // a polygon with nothing strictly above the plane subtends nothing.
-  // Heights within float noise of the plane (corners of neighbours that share
-  // the plane, computed from other maps) count as on it: the noise is a few ulps
-  // of the coordinates' magnitude.
-  float magnitude = std::max({std::fabs(x.x), std::fabs(x.y), std::fabs(x.z)});
-  std::array<float, 4> h;
-  for (size_t i = 0; i < 4; ++i) {
-    const Vec3& p = poly[i];
-    magnitude = std::max({magnitude, std::fabs(p.x), std::fabs(p.y), std::fabs(p.z)});
-    h[i] = dot(p - x, n);
-  }
-  for (float& v : h)
-    if (std::fabs(v) <= 4e-6f * magnitude) v = 0;
-  std::array<Vec3, 8> kept;
-  int count = 0;
-  bool above = false;
-  for (int i = 0; i < 4; ++i) {
-    const Vec3 a = poly[size_t(i)] - x, b = poly[size_t((i + 1) % 4)] - x;
-    const float ha = h[size_t(i)], hb = h[size_t((i + 1) % 4)];
-    above |= ha > 0;
-    if (ha >= 0) kept[size_t(count++)] = a;
-    if ((ha > 0 && hb < 0) || (ha < 0 && hb > 0)) kept[size_t(count++)] = a + (b - a) * (ha / (ha - hb));
-  }
-  if (!above) return 0.0f;
-  if (count < 3) return 0.0f;
-  float sum = 0;
-  for (int i = 0; i < count; ++i) {
-    const Vec3 a = kept[size_t(i)], b = kept[size_t((i + 1) % count)];
-    const Vec3 c = cross(a, b);
-    const float len = length(c);
-    if (!(len > 0)) continue;
-    sum += std::atan2(len, dot(a, b)) * dot(c, n) / len;
-  }
-  return std::min(std::fabs(sum) * (0.5f * kInvPi), 1.0f);
 }
 
 // Links between elements whose depths sum to less than this are refined on their
@@ -625,11 +583,14 @@ Status check_options(const RadiosityOptions& o) {
 }
 
 // Opens the pack of scene texture `index` and takes raw pointers to its tables
-// (checking every table's checksum once, here).
+// (the whole pack verified once, here).
 Result<RadiosityTexture> open_texture(const Scene& scene, size_t index) {
   const SceneTexture& st = scene.textures[index];
   auto pack = PackReader::open(st.pack);
   if (!pack) return pack.status();
+  // Every blob's checksum, the micro-geometry's too: a corrupt pack is refused
+  // whatever the method reads (a few ms per 10 MB).
+  LOOM_RETURN_IF_ERROR(pack->verify());
   const int n = pack->header().bins_per_axis;
   RadiosityTexture tx(std::move(pack).value(), n);
   tx.levels = tx.pack.header().levels;

@@ -554,6 +554,22 @@ TEST(PackReader, FlippedBytesNameTheirPlace) {
   flip(pd::kReservedTailAt + 3);
   EXPECT_TRUE(fails_with(PackReader::open(path).status(), path, "header checksum mismatch"));
 
+  // A flipped bit anywhere in the version field is corruption, not a newer or
+  // older file: an out-of-range version is believed only under a matching
+  // header checksum (genuine newer and older files: RejectsForgedHeaders).
+  for (size_t byte = 0; byte < sizeof(uint32_t); ++byte)
+    for (int bit = 0; bit < 8; ++bit) {
+      SCOPED_TRACE(fmt::format("version byte {} bit {}", byte, bit));
+      Bytes bytes = good.bytes;
+      bytes[pd::kVersionAt + byte] ^= std::byte{static_cast<uint8_t>(1u << bit)};
+      write_bytes(path, bytes);
+      const Status s = PackReader::open(path).status();
+      EXPECT_TRUE(
+          fails_with(s, path, "header checksum mismatch: the preamble or header is corrupt"));
+      EXPECT_EQ(s.message().find("newer"), std::string::npos) << s.message();
+      EXPECT_EQ(s.message().find("older"), std::string::npos) << s.message();
+    }
+
   // Each blob: opens, verify names the blob, the first use fails, trusting skips.
   for (const PackBlobInfo& b : good.layout.blobs) {
     if (b.size == 0) continue;
@@ -763,6 +779,48 @@ TEST(PackReader, RejectsForgedHeaders) {
   EXPECT_TRUE(open_and_verify(path)) << open_and_verify(path).message();
   patch_u64(pd::kHeaderSizeAt, 16, true);  // a sealed header cut short
   EXPECT_TRUE(fails_with(PackReader::open(path).status(), path, "does not verify"));
+
+  // An out-of-range version: believed under a matching header checksum (the
+  // preamble layout is the same in every version), corruption otherwise.
+  auto patch_version = [&](uint32_t version, bool seal, uint64_t keep = ~uint64_t{0}) {
+    Bytes bytes = good.bytes;
+    std::memcpy(bytes.data() + pd::kVersionAt, &version, sizeof version);
+    if (seal) pd::reseal(bytes);
+    bytes.resize(std::min<uint64_t>(bytes.size(), keep));
+    write_bytes(path, bytes);
+  };
+  patch_version(65537, true);  // a genuinely newer file
+  EXPECT_TRUE(fails_with(PackReader::open(path).status(), path,
+                         "format version 65537 is newer than this build of Loom reads (version "
+                         "1); update Loom"));
+  patch_version(65537, false);  // the same bits flipped in a version-1 file
+  EXPECT_TRUE(fails_with(PackReader::open(path).status(), path,
+                         "header checksum mismatch: the preamble or header is corrupt"));
+  patch_version(0, true);
+  EXPECT_TRUE(fails_with(PackReader::open(path).status(), path,
+                         "format version 0 is older than this build of Loom reads (versions 1 "
+                         "to 1); rebake the pack"));
+  patch_version(0, false);
+  EXPECT_TRUE(fails_with(PackReader::open(path).status(), path, "header checksum mismatch"));
+  // A newer file cut short after its header is still reported as newer (its
+  // blobs may be laid out in ways this build does not know).
+  patch_version(2, true, good.blobs_start + 1);
+  EXPECT_TRUE(fails_with(PackReader::open(path).status(), path, "format version 2 is newer"));
+  // A version out of range whose header checksum cannot be checked (the header
+  // does not lie in the file) is never reported as newer or older.
+  patch_version(2, false, kPackPreambleSize + 8);
+  EXPECT_TRUE(fails_with(PackReader::open(path).status(), path, "truncated"));
+  {
+    Bytes bytes = good.bytes;
+    const uint32_t version = 2;
+    const uint64_t offset = uint64_t{1} << 40;
+    std::memcpy(bytes.data() + pd::kVersionAt, &version, sizeof version);
+    std::memcpy(bytes.data() + pd::kHeaderOffsetAt, &offset, sizeof offset);
+    write_bytes(path, bytes);
+    const Status s = PackReader::open(path).status();
+    EXPECT_TRUE(fails_with(s, path, "extends beyond the end of the file"));
+    EXPECT_EQ(s.message().find("version"), std::string::npos) << s.message();
+  }
 }
 
 TEST(PackReader, RejectsNonPacks) {

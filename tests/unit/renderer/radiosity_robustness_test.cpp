@@ -322,14 +322,17 @@ TEST(RadiosityRobustness, EmitterTouchingItsReceiverStaysBelowAHemisphere) {
   }
 }
 
-// KNOWN FAILURE (the disk approximation in the near field; run with
-// --gtest_also_run_disabled_tests). Proves the pointwise physical bound at a 90
-// degree hinge: a point at distance s from a perpendicular half-plane of radiance
-// Le receives pi Le (1 - s / sqrt(s^2 + h^2)) / 2 <= pi Le / 2 (the half-plane's
-// form factor is below 1/2), so no floor leaf may exceed 0.5 pi Le. The solver gives
-// 0.44 pi Le at max_depth 3 but 0.62 pi Le at max_depth 6 and 9 (eps 1e-4), on the
-// leaves along the hinge: the disk formula overestimates between neighbours whose
-// quadrant centres are closer than their disks' radii.
+// KNOWN FAILURE (run with --gtest_also_run_disabled_tests). Proves the pointwise
+// physical bound at a 90 degree hinge: a point at distance s from a perpendicular
+// half-plane of radiance Le receives pi Le (1 - s / sqrt(s^2 + h^2)) / 2 <= pi Le / 2
+// (the half-plane's form factor is below 1/2), so no floor leaf may exceed 0.5 pi Le.
+// The solver gives 0.46 pi Le at max_depth 3 but 0.64 pi Le at max_depth 6 and 9
+// (eps 1e-4) on the leaves along the hinge, while the floor's mean stays right
+// (0.2002 against 0.2000). Each point-to-polygon form factor is exact (at most
+// 0.497 from the hinge leaves' points); the excess comes from mixing levels: a leaf
+// inherits the links its parent holds, evaluated at the parent's four points, some
+// of which sit closer to part of the emitter than the leaf's own. The BFA oracle
+// does not refine them (they carry little power), so the error is local.
 TEST(RadiosityRobustness, DISABLED_EmitterAtAHingeStaysBelowAHalfPlane) {
   for (const int depth : {3, 6, 9}) {
     const TouchingResult r = solve_touching(false, depth);

@@ -1,8 +1,8 @@
 // loom-render on bad input, run as a program (as a user would): a scene naming a
-// missing pack or a corrupt one (a byte flipped in its header or in a blob the
-// method reads, or the file truncated). Every run must exit non-zero with one line
-// on stderr naming the pack file and what is wrong, and must leave OUT.exr alone:
-// not created, and an existing one untouched. The valid pack is baked by loom-bake
+// missing pack or a corrupt one (a byte flipped in its header or in any blob,
+// read by the method or not, or the file truncated). Every run must exit non-zero
+// with one line on stderr naming the pack file and what is wrong, and must leave
+// OUT.exr alone: not created, and an existing one untouched. The valid pack is baked by loom-bake
 // (tiny settings, 0.1 s) beside the test.
 #include <gtest/gtest.h>
 
@@ -164,13 +164,15 @@ TEST_F(RenderCli, TruncatedPackIsRefusedByName) {
 }
 
 // Proves a flipped header byte (inside the preamble / header that every open
-// checks) is refused by name. Byte 10 lies in the preamble's version field.
+// checks) is refused by name. Byte 10 lies in the preamble's version field: the
+// version then reads 65537, and the header checksum tells that corruption from a
+// genuinely newer pack.
 TEST_F(RenderCli, CorruptHeaderIsRefusedByName) {
   const fs::path bad = folder_ / "bad_header.btfpack";
   std::vector<char> bytes = good_bytes_;
   bytes[10] = char(bytes[10] ^ 1);
   write_bytes(bad, bytes);
-  expect_refused(bad, "version");
+  expect_refused(bad, "header checksum mismatch: the preamble or header is corrupt");
 }
 
 // Proves a flipped byte in the micro-geometry (the vertices blob, which the path
@@ -189,28 +191,43 @@ TEST_F(RenderCli, CorruptGeometryBlobIsRefusedByName) {
   expect_refused(bad, "checksum", {"path"});
 }
 
-// KNOWN FAILURE (run with --gtest_also_run_disabled_tests). Proves a flipped byte
-// in a blob that the method does not read is still an error: the pack is corrupt
-// whatever the method uses. Today both methods exit 0 and write the image: blob
-// checksums are checked on first use only, the explicit form (path) reads only the
-// micro-geometry blobs, and textured radiosity does not read the micro-geometry.
-TEST_F(RenderCli, DISABLED_CorruptUnusedBlobIsRefusedByName) {
+// Proves a flipped byte in a blob that the method does not read is still an
+// error: the pack is corrupt whatever the method uses. The explicit form (path)
+// reads only the micro-geometry blobs, so this needs the PackReader::verify() of
+// every pack it opens (renderer/explicit_scene.cpp).
+TEST_F(RenderCli, CorruptUnusedBlobIsRefusedByName) {
   auto pack = PackReader::open(good_pack());
   ASSERT_TRUE(pack.is_ok()) << pack.message();
-  for (const auto& [kind, method] : {std::pair{BlobKind::kBrdfFront, "path"}, std::pair{BlobKind::kVertices, "radiosity"}}) {
-    const PackBlobInfo* blob = pack->find_blob(kind);
-    ASSERT_NE(blob, nullptr);
-    const fs::path bad = folder_ / fmt::format("unused_by_{}.btfpack", method);
-    std::vector<char> bytes = good_bytes_;
-    bytes[blob->offset + blob->size / 2] = char(bytes[blob->offset + blob->size / 2] ^ 8);
-    write_bytes(bad, bytes);
-    expect_refused(bad, "checksum", {method});
-  }
+  const PackBlobInfo* blob = pack->find_blob(BlobKind::kBrdfFront);
+  ASSERT_NE(blob, nullptr);
+  const fs::path bad = folder_ / "unused_by_path.btfpack";
+  std::vector<char> bytes = good_bytes_;
+  bytes[blob->offset + blob->size / 2] = char(bytes[blob->offset + blob->size / 2] ^ 8);
+  write_bytes(bad, bytes);
+  expect_refused(bad, "blob brdf_front/0 checksum mismatch", {"path"});
+}
+
+// KNOWN FAILURE (run with --gtest_also_run_disabled_tests): the radiosity half of
+// the test above. Textured radiosity does not read the micro-geometry, so a
+// flipped byte in the vertices blob goes unnoticed until its open_texture
+// (renderer/radiosity.cpp) calls PackReader::verify() too.
+TEST_F(RenderCli, CorruptUnusedBlobIsRefusedByNameRadiosity) {
+  auto pack = PackReader::open(good_pack());
+  ASSERT_TRUE(pack.is_ok()) << pack.message();
+  const PackBlobInfo* blob = pack->find_blob(BlobKind::kVertices);
+  ASSERT_NE(blob, nullptr);
+  const fs::path bad = folder_ / "unused_by_radiosity.btfpack";
+  std::vector<char> bytes = good_bytes_;
+  bytes[blob->offset + blob->size / 2] = char(bytes[blob->offset + blob->size / 2] ^ 8);
+  write_bytes(bad, bytes);
+  expect_refused(bad, "blob vertices checksum mismatch", {"radiosity"});
 }
 
 // Proves a sweep of byte flips across the whole file never crashes loom-render
-// (STYLE: "the answer is an error, never a crash"): every run exits 0 or with a
-// one-line message, and when it exits non-zero no OUT.exr is left behind.
+// (STYLE: "the answer is an error, never a crash") and is always refused: every
+// byte of a pack is covered by a checksum or the zero rule, and the explicit form
+// verifies every pack it opens. Every run exits with a one-line message naming
+// the pack and leaves no OUT.exr behind.
 TEST_F(RenderCli, ByteFlipSweepNeverCrashes) {
   const fs::path exr = folder_ / "OUT.exr";
   const fs::path bad = folder_ / "flipped.btfpack";
@@ -235,10 +252,10 @@ TEST_F(RenderCli, ByteFlipSweepNeverCrashes) {
     EXPECT_NE(r.err.find(bad.filename().string()), std::string::npos) << "byte " << at << ": " << r.err;
     EXPECT_FALSE(fs::exists(exr)) << "byte " << at;
   }
-  std::printf("byte-flip sweep (%zu-byte pack, %d positions): %d refused, %d rendered (flips in blobs the path "
-              "tracer does not read)\n",
-              good_bytes_.size(), kPositions, refused, rendered);
-  EXPECT_GT(refused, 0);
+  std::printf("byte-flip sweep (%zu-byte pack, %d positions): %d refused, %d rendered\n", good_bytes_.size(),
+              kPositions, refused, rendered);
+  EXPECT_EQ(refused, kPositions);
+  EXPECT_EQ(rendered, 0);
 }
 
 }  // namespace
