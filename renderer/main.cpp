@@ -32,6 +32,8 @@ struct Options {
   int width = 0, height = 0;
   float exposure = 0.0f;
   bool half = false;
+  bool explicit_form = false;
+  std::string clustering = "auto";
   bool quiet = false;
 };
 
@@ -66,6 +68,10 @@ int run(const Options& opt) {
     ro.iterations = opt.iterations;
     ro.seed = opt.seed;
     ro.threads = opt.threads;
+    ro.explicit_form = opt.explicit_form;
+    ro.clustering = opt.clustering == "on"    ? render::ClusteringRule::kOn
+                    : opt.clustering == "off" ? render::ClusteringRule::kOff
+                                              : render::ClusteringRule::kAuto;
     auto solution = render::solve_radiosity(*scene, ro, stats);
     if (!solution) return fail(solution.message());
     phase.reset();
@@ -73,9 +79,11 @@ int run(const Options& opt) {
     const int height = opt.height > 0 ? opt.height : scene->camera.height;
     image = render::render_radiosity_preview(*solution, scene->camera, width, height);
     stats.set("time/preview_s", phase.seconds());
-    std::printf("loom-render: radiosity: %zu patches, %zu links, %d iterations (last change %.2g), %.2f s\n",
-                solution->patch_count(), solution->link_count, solution->iterations, solution->max_change,
-                solution->solve_seconds);
+    std::printf("loom-render: radiosity%s: %zu patches, %zu clusters, %zu links (%zu with clusters), %d iterations "
+                "(last change %.2g), %.2f s\n",
+                opt.explicit_form ? " (explicit scene)" : "", solution->patch_count(), solution->cluster_count,
+                solution->link_count + solution->cluster_link_count, solution->cluster_link_count,
+                solution->iterations, solution->max_change, solution->solve_seconds);
   } else {
     phase.reset();
     auto geometry = render::RenderScene::build(*scene);
@@ -137,7 +145,7 @@ int main(int argc, char** argv) {
                  "Write the explicit scene (textured quads replaced by their tiled micro-geometry) as OBJ+MTL");
   app.add_option("--method", opt.method,
                  "Rendering method: path (the unbiased reference path tracer; textured quads are drawn in their "
-                 "explicit form) or radiosity (hierarchical radiosity of plain quad scenes, written as a direct "
+                 "explicit form) or radiosity (directional hierarchical radiosity with clustering, written as a direct "
                  "view of the solution)")
       ->check(CLI::IsMember({"path", "radiosity"}));
   app.add_option("--eps", opt.eps,
@@ -156,6 +164,13 @@ int main(int argc, char** argv) {
   app.add_option("--preview", opt.preview, "Also write an 8-bit sRGB PNG preview");
   app.add_option("--exposure", opt.exposure, "Preview exposure in stops (PNG only)");
   app.add_flag("--half", opt.half, "Write half-float EXR channels instead of float");
+  app.add_flag("--explicit", opt.explicit_form,
+               "Radiosity: solve the explicit scene (textured quads replaced by their tiled micro-geometry, every "
+               "triangle a patch), the paper's baseline");
+  app.add_option("--clustering", opt.clustering,
+                 "Radiosity: start from a cluster hierarchy (on), from every pair of patches (off), or cluster "
+                 "above 512 patches (auto)")
+      ->check(CLI::IsMember({"auto", "on", "off"}));
   app.add_option("--stats", opt.stats, "Write measurements (times, rays, memory) as JSON");
   app.add_flag("-q,--quiet", opt.quiet, "No progress bar");
   try {

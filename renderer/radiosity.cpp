@@ -15,6 +15,8 @@
 #include "common/rng.h"
 #include "formats/pack.h"
 #include "renderer/camera.h"
+#include "renderer/cluster_tree.h"
+#include "renderer/explicit_scene.h"
 #include "renderer/form_factor.h"
 #include "renderer/quad_map.h"
 #include "renderer/ray_offset.h"
@@ -143,6 +145,9 @@ Vec2 root_uv(const Node& root, const Hit& hit, bool second, Vec3 point) {
 // Links between elements whose depths sum to less than this are refined on their
 // unoccluded transfer when no visibility ray gets through.
 constexpr int kCoarseDepth = 4;
+// Cluster links whose endpoints' tree depths sum to less than this are refined,
+// not dropped, when no visibility ray gets through.
+constexpr int kCoarseClusterDepth = 8;
 
 }  // namespace
 
@@ -557,6 +562,359 @@ class RadiositySolver {
     return change;
   }
 
+  // ---------------------------------------------------------------------------
+  // Clustering (Smits et al.): links between clusters of initial patches, or a
+  // cluster and a (sub)patch. An endpoint id with kClusterBit set names a cluster.
+
+  static constexpr uint32_t kClusterBit = 0x80000000u;
+  static bool is_cluster(uint32_t id) { return (id & kClusterBit) != 0; }
+
+  struct ClusterLink {
+    uint32_t receiver = 0, emitter = 0;
+    uint16_t w_bin = 0;   // world sphere bin of the direction emitter -> receiver
+    uint16_t e_bin = 0;   // a patch emitter's exit bin toward the receiver
+    uint16_t r_bin = 0;   // a patch receiver's incident bin toward the emitter
+    uint8_t e_side = 0;   // a patch emitter's side facing the receiver
+    float emitter_proj = 0;  // a patch emitter: area * |cos| toward the receiver (m^2)
+    float geom[2] = {0, 0};  // per receiver side: irradiance per unit intensity (1/m^2), visibility included
+  };
+
+  std::unique_ptr<ClusterTree> tree;
+  std::unique_ptr<ClusterVisibility> cluster_vis;
+  std::vector<ClusterElement> elements;       // one per initial patch
+  std::vector<std::vector<ClusterLink>> cluster_in;  // per node: cluster links it receives
+  std::vector<ClusterLink> cluster_rx;                // links a cluster receives
+  std::vector<std::vector<Rgb>> intensity;            // per cluster: per world bin (empty: unused)
+  std::vector<std::vector<uint8_t>> intensity_used;
+  uint64_t cluster_links_made = 0;
+
+  void build_clusters() {
+    elements.resize(sol_.patch_count_);
+    for (size_t p = 0; p < sol_.patch_count_; ++p) {
+      const Node& n = nodes_[p];
+      ClusterElement& e = elements[p];
+      e.corners = n.corners;
+      e.normal = n.normal;
+      e.area = n.area;
+      e.opacity = 1;
+      if (const RadiosityTexture* tx = texture_of(n)) {
+        // 1 - the level-0 transparency averaged over incident bins, front side.
+        double t = 0;
+        for (int b = 0; b < tx->count; ++b) t += double(tx->transparency[0][0][size_t(b)]);
+        e.opacity = float(1.0 - t / double(tx->count));
+      }
+    }
+    tree = std::make_unique<ClusterTree>(ClusterTree::build(elements, 4));
+    tree_depth_of_patch.assign(sol_.patch_count_, 0);
+    for (uint32_t c = 0; c < tree->nodes().size(); ++c)
+      if (tree->nodes()[c].is_leaf())
+        for (uint32_t e : tree->elements_of(c)) tree_depth_of_patch[e] = tree->nodes()[c].depth + 1;
+    cluster_vis = std::make_unique<ClusterVisibility>(*tree, elements, 4, 32);
+    intensity.resize(tree->nodes().size());
+    intensity_used.resize(tree->nodes().size());
+    cluster_in.resize(nodes_.size());
+  }
+
+  Vec3 cluster_centre(uint32_t c) const {
+    const ClusterNode& n = tree->nodes()[c];
+    return (n.lo + n.hi) * 0.5f;
+  }
+  float cluster_radius(uint32_t c) const {
+    const ClusterNode& n = tree->nodes()[c];
+    return 0.5f * length(n.hi - n.lo);
+  }
+  Vec3 endpoint_centre(uint32_t id) const {
+    return is_cluster(id) ? cluster_centre(id & ~kClusterBit) : centroid(nodes_[id]);
+  }
+  float endpoint_radius(uint32_t id) const {
+    if (is_cluster(id)) return cluster_radius(id & ~kClusterBit);
+    const Node& n = nodes_[id];
+    const Vec3 c = centroid(n);
+    float r = 0;
+    for (const Vec3& p : n.corners) r = std::max(r, length(p - c));
+    return r;
+  }
+  float endpoint_area(uint32_t id) const {
+    return is_cluster(id) ? tree->nodes()[id & ~kClusterBit].area : nodes_[id].area;
+  }
+
+  // A random point of an endpoint: on a random element (by index) of a cluster,
+  // uniform on a patch.
+  Vec3 endpoint_point(uint32_t id, Rng& rng) const {
+    uint32_t node = id;
+    if (is_cluster(id)) {
+      const auto list = tree->elements_of(id & ~kClusterBit);
+      node = list[std::min(size_t(rng.uniform() * float(list.size())), list.size() - 1)];
+    }
+    const Node& n = nodes_[node];
+    const float r1 = rng.uniform(), r2 = rng.uniform();
+    const Vec2 uv = uniform_uv(n, r1, r2);
+    return bilerp(nodes_[n.root].corners, uv.x, uv.y);
+  }
+
+  // Visibility between two endpoints: jittered rays between their points, the
+  // part of each ray inside a cluster's own bounds left to its z-buffer.
+  float endpoint_visibility(uint32_t receiver, uint32_t emitter) const {
+    if (options_.visibility_rays == 0) return 1.0f;
+    Rng rng(options_.seed ^ 0x9e3779b97f4a7c15ull, (uint64_t(receiver) << 32) | emitter);
+    float sum = 0;
+    bool crossed = false;
+    for (int k = 0; k < options_.visibility_rays; ++k) {
+      Vec3 a = endpoint_point(receiver, rng), b = endpoint_point(emitter, rng);
+      // Leave each cluster's bounds before testing: its inside is its own z-buffer's.
+      auto clip_out = [&](uint32_t id, Vec3& from, Vec3 to) {
+        if (!is_cluster(id)) return;
+        // `from` lies in the cluster's bounds: move it to where the segment leaves them.
+        const ClusterNode& c = tree->nodes()[id & ~kClusterBit];
+        const Vec3 d = to - from;
+        float t_box = 1.0f;
+        for (int axis = 0; axis < 3; ++axis) {
+          const float da = axis == 0 ? d.x : (axis == 1 ? d.y : d.z);
+          const float fa = axis == 0 ? from.x : (axis == 1 ? from.y : from.z);
+          const float lo = axis == 0 ? c.lo.x : (axis == 1 ? c.lo.y : c.lo.z);
+          const float hi = axis == 0 ? c.hi.x : (axis == 1 ? c.hi.y : c.hi.z);
+          if (da > 0) t_box = std::min(t_box, (hi - fa) / da);
+          else if (da < 0) t_box = std::min(t_box, (lo - fa) / da);
+        }
+        from = from + d * std::clamp(t_box, 0.0f, 1.0f);
+      };
+      clip_out(receiver, a, b);
+      clip_out(emitter, b, a);
+      if (!(length(b - a) > 1e-6f * sol_.scale_)) {
+        sum += 1;
+        continue;
+      }
+      const Vec3 dir = normalize(b - a);
+      const Vec3 from = a + dir * (1e-5f * sol_.scale_), to = b - dir * (1e-5f * sol_.scale_);
+      sum += transmission(from, to, crossed);
+    }
+    return sum / float(options_.visibility_rays);
+  }
+
+  ClusterLink make_cluster_link(uint32_t receiver, uint32_t emitter) {
+    ++cluster_links_made;
+    ClusterLink l;
+    l.receiver = receiver;
+    l.emitter = emitter;
+    const Vec3 ce = endpoint_centre(emitter), cr = endpoint_centre(receiver);
+    Vec3 w = cr - ce;
+    const float dist = length(w);
+    w = dist > 0 ? w / dist : Vec3(0, 0, 1);
+    l.w_bin = uint16_t(cluster_vis->bins().sphere_bin_of(w));
+    const float soft = std::pow(endpoint_radius(emitter), 2.0f);
+    if (!is_cluster(emitter)) {
+      const Node& e = nodes_[emitter];
+      const float c = dot(e.normal, w);
+      l.e_side = c >= 0 ? 0 : 1;
+      l.e_bin = uint16_t(bin_toward(e, c >= 0 ? w : w));
+      l.emitter_proj = e.area * std::fabs(c);
+    }
+    const float v = endpoint_visibility(receiver, emitter);
+    if (!is_cluster(receiver)) {
+      const Node& r = nodes_[receiver];
+      l.r_bin = uint16_t(bin_toward(r, -w));
+      for (int q = 0; q < 4; ++q) {
+        const Quadrant qd = quadrant_of(r, q);
+        const Vec3 x = bilerp(nodes_[r.root].corners, qd.u, qd.v);
+        const Vec3 d = ce - x;
+        const float r2 = dot(d, d);
+        const float c = dot(r.normal, d) / std::sqrt(std::max(r2, 1e-30f));
+        l.geom[c >= 0 ? 0 : 1] += qd.weight * std::fabs(c) / (r2 + soft) * v;
+      }
+    } else {
+      l.geom[0] = v / (dist * dist + soft);
+    }
+    return l;
+  }
+
+  // Radiant intensity (W/sr) of an endpoint toward world bin/direction w.
+  Rgb emitter_intensity(const ClusterLink& l) const {
+    if (is_cluster(l.emitter)) return intensity[l.emitter & ~kClusterBit][l.w_bin];
+    return radiance(l.emitter, l.e_side)[l.e_bin] * l.emitter_proj;
+  }
+
+  Rgb compute_intensity(uint32_t cluster, int w_bin) const {
+    const Vec3 w = cluster_vis->bins().sphere_direction(w_bin);
+    const auto list = tree->elements_of(cluster);
+    const auto vis = cluster_vis->fractions_in_bin(cluster, w_bin);
+    Rgb sum;
+    for (size_t k = 0; k < list.size(); ++k) {
+      const Node& n = nodes_[list[k]];
+      const float c = dot(n.normal, w);
+      sum += sol_.radiance_toward(list[k], c >= 0 ? 0 : 1, c >= 0 ? w : w) * (n.area * std::fabs(c) * vis[k]);
+    }
+    return sum;
+  }
+
+  void update_intensities() {
+    std::vector<std::pair<uint32_t, int>> todo;
+    for (uint32_t c = 0; c < intensity_used.size(); ++c)
+      for (size_t b = 0; b < intensity_used[c].size(); ++b)
+        if (intensity_used[c][b]) todo.emplace_back(c, int(b));
+    tbb::parallel_for(size_t(0), todo.size(), [&](size_t i) {
+      intensity[todo[i].first][size_t(todo[i].second)] = compute_intensity(todo[i].first, todo[i].second);
+    });
+  }
+
+  double cluster_link_power(const ClusterLink& l) const {
+    const double i = double(emitter_intensity(l).max_component());
+    return i * double(l.geom[0] + l.geom[1]) * double(endpoint_area(l.receiver));
+  }
+
+  // The children of an endpoint for refinement: a cluster's sub-clusters or, for a
+  // leaf cluster, its patches; a patch's quadrants (splitting it).
+  std::vector<uint32_t> children_of(uint32_t id) {
+    std::vector<uint32_t> out;
+    if (is_cluster(id)) {
+      const ClusterNode& c = tree->nodes()[id & ~kClusterBit];
+      if (c.child_count > 0)
+        for (uint32_t k = 0; k < c.child_count; ++k) out.push_back((c.first_child + k) | kClusterBit);
+      else
+        for (uint32_t e : tree->elements_of(id & ~kClusterBit)) out.push_back(e);
+      return out;
+    }
+    if (!splittable(id)) return out;
+    split(id);
+    cluster_in.resize(nodes_.size());
+    for (uint32_t q = 0; q < 4; ++q) out.push_back(uint32_t(nodes_[id].first_child) + q);
+    return out;
+  }
+
+  void add_cluster_link(const ClusterLink& l) {
+    if (is_cluster(l.receiver))
+      cluster_rx.push_back(l);
+    else
+      cluster_in[l.receiver].push_back(l);
+    if (is_cluster(l.emitter)) {
+      auto& used = intensity_used[l.emitter & ~kClusterBit];
+      if (used.empty()) {
+        used.assign(size_t(cluster_vis->bins().sphere_count()), 0);
+        intensity[l.emitter & ~kClusterBit].assign(used.size(), Rgb());
+      }
+      if (!used[l.w_bin]) {
+        used[l.w_bin] = 1;
+        intensity[l.emitter & ~kClusterBit][l.w_bin] = compute_intensity(l.emitter & ~kClusterBit, l.w_bin);
+      }
+    }
+  }
+
+  // Links receiver <- emitter where at least one is a cluster (or both are the
+  // same cluster: its self-link, always split into its children's pairs),
+  // refined by the oracle. Overlapping clusters may link: the transfer's
+  // softening (the emitter's radius squared) keeps them finite, and the oracle
+  // refines those that carry power.
+  void refine_any(uint32_t receiver, uint32_t emitter, double threshold) {
+    if (receiver == emitter) {
+      if (!is_cluster(receiver)) return;  // a patch does not light itself
+      const std::vector<uint32_t> kids = children_of(receiver);
+      for (uint32_t a : kids)
+        for (uint32_t b : kids) refine_any(a, b, threshold);
+      return;
+    }
+    if (!is_cluster(receiver) && !is_cluster(emitter)) {
+      refine_into(receiver, make_link(receiver, emitter), threshold);
+      return;
+    }
+    const float rr = endpoint_radius(receiver), re = endpoint_radius(emitter);
+    {
+      ClusterLink l = make_cluster_link(receiver, emitter);
+      if (l.geom[0] == 0 && l.geom[1] == 0) {
+        // No ray got through: refine coarse pairs (they may be partly open), drop fine ones.
+        if (endpoint_depth(receiver) + endpoint_depth(emitter) >= kCoarseClusterDepth) return;
+      } else {
+      // Power with the emitter's intensity as it stands (clusters: computed on use).
+      double power = 0;
+      if (is_cluster(emitter)) {
+        const Rgb i = compute_intensity(emitter & ~kClusterBit, l.w_bin);
+        power = double(i.max_component()) * double(l.geom[0] + l.geom[1]) * double(endpoint_area(receiver));
+      } else {
+        power = cluster_link_power(l);
+      }
+      if (!(power > threshold)) {
+        add_cluster_link(l);
+        return;
+      }
+      }
+    }
+    // Split the larger cluster (a patch only when the other end is a patch-sized cluster).
+    const bool split_emitter = is_cluster(emitter) && (!is_cluster(receiver) || re >= rr);
+    if (split_emitter) {
+      for (uint32_t c : children_of(emitter)) refine_any(receiver, c, threshold);
+    } else if (is_cluster(receiver)) {
+      for (uint32_t c : children_of(receiver)) refine_any(c, emitter, threshold);
+    } else {
+      for (uint32_t c : children_of(emitter)) refine_any(receiver, c, threshold);
+    }
+  }
+
+  // Depth of an endpoint in the cluster tree (a patch: its cluster leaf's depth
+  // plus its quadtree depth).
+  int endpoint_depth(uint32_t id) const {
+    if (is_cluster(id)) return tree->nodes()[id & ~kClusterBit].depth;
+    return tree_depth_of_patch[nodes_[id].root] + nodes_[id].depth;
+  }
+  std::vector<int> tree_depth_of_patch;
+
+  // Re-checks every cluster link against the oracle with the current radiances.
+  bool refine_clusters(double threshold) {
+    if (!tree) return false;
+    std::vector<ClusterLink> all;
+    all.swap(cluster_rx);
+    for (auto& list : cluster_in) {
+      all.insert(all.end(), list.begin(), list.end());
+      list.clear();
+    }
+    bool refined = false;
+    for (const ClusterLink& l : all) {
+      if (cluster_link_power(l) > threshold) {
+        refined = true;
+        refine_any(l.receiver, l.emitter, threshold);
+      } else {
+        add_cluster_link(l);
+      }
+    }
+    return refined;
+  }
+
+  size_t cluster_link_count() const {
+    size_t n = cluster_rx.size();
+    for (const auto& l : cluster_in) n += l.size();
+    return n;
+  }
+
+  void gather_clusters() {
+    // Patches receiving from clusters (or patches into clusters' alpha-links).
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, nodes_.size()), [&](const tbb::blocked_range<size_t>& range) {
+      for (size_t n = range.begin(); n != range.end(); ++n) {
+        if (n >= cluster_in.size() || cluster_in[n].empty()) continue;
+        Rgb* g = &gathered[nodes_[n].offset];
+        for (const ClusterLink& l : cluster_in[n]) {
+          const Rgb i = emitter_intensity(l);
+          g[l.r_bin] += i * l.geom[0];
+          g[size_t(nodes_[n].bins) + l.r_bin] += i * l.geom[1];
+        }
+      }
+    });
+    // Clusters receiving: the irradiance goes straight to their patches, each by
+    // its own cosine and its visibility inside the cluster.
+    for (const ClusterLink& l : cluster_rx) {
+      const Rgb i = emitter_intensity(l) * l.geom[0];
+      if (i.is_black()) continue;
+      const uint32_t c = l.receiver & ~kClusterBit;
+      const Vec3 w = cluster_vis->bins().sphere_direction(l.w_bin);
+      const Vec3 toward = -w;
+      const int back_bin = cluster_vis->bins().sphere_bin_of(toward);
+      const auto list = tree->elements_of(c);
+      const auto vis = cluster_vis->fractions_in_bin(c, back_bin);
+      tbb::parallel_for(size_t(0), list.size(), [&](size_t k) {
+        const Node& n = nodes_[list[k]];
+        const float cs = dot(n.normal, toward);
+        const int side = cs >= 0 ? 0 : 1;
+        gathered[n.offset + size_t(side) * n.bins + size_t(bin_toward(n, toward))] += i * (std::fabs(cs) * vis[k]);
+      });
+    }
+  }
+
  private:
   RadiositySolution& sol_;
   std::vector<Node>& nodes_;
@@ -675,7 +1033,7 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
   sol.textures_ = std::make_shared<RadiosityTextures>();
   sol.textures_->list.resize(scene.textures.size());
   for (const SceneObject& obj : scene.objects) {
-    if (obj.texture < 0) continue;
+    if (obj.texture < 0 || options.explicit_form) continue;
     if (size_t(obj.texture) >= scene.textures.size())
       return error("{}: {}: the texture is out of range", source, obj.location);
     auto& slot = sol.textures_->list[size_t(obj.texture)];
@@ -706,7 +1064,20 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
     const uint32_t id = solver.push_node(n);
     if (texture < 0) *solver.radiance(id, 0) = emission;
   };
+  if (options.explicit_form) {
+    // The explicit scene (renderer/explicit_scene.h): every triangle a patch.
+    auto mesh = build_explicit_mesh(scene);
+    if (!mesh) return mesh.status();
+    for (size_t t = 0; t < mesh->triangle_count(); ++t) {
+      const MeshMaterial& m = mesh->materials[mesh->face_materials[t]];
+      const Vec3 p0 = mesh->positions[mesh->indices[3 * t]];
+      const Vec3 p1 = mesh->positions[mesh->indices[3 * t + 1]];
+      const Vec3 p2 = mesh->positions[mesh->indices[3 * t + 2]];
+      add_patch({p0, p1, p2, p2}, true, -1, m.reflectance, m.transmittance, m.emission);
+    }
+  }
   for (const SceneObject& obj : scene.objects) {
+    if (options.explicit_form) break;
     if (obj.type == ObjectType::kMesh) {
       if (obj.material >= 0 && size_t(obj.material) >= scene.materials.size())
         return error("{}: {}: the mesh's material is out of range", source, obj.location);
@@ -799,21 +1170,36 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
 
   tbb::task_arena arena(options.threads > 0 ? options.threads : tbb::task_arena::automatic);
   solver.links.resize(sol.nodes_.size());
-  double link_seconds = 0, solve_seconds = 0;
+  double link_seconds = 0, solve_seconds = 0, cluster_seconds = 0;
+  const bool clustered = options.clustering == ClusteringRule::kOn ||
+                         (options.clustering == ClusteringRule::kAuto && sol.patch_count_ > kClusterAutoPatches);
   arena.execute([&] {
     // Initial links between every pair of patches that can see each other, refined
     // against the emission alone; later sweeps refine again as radiosity builds up.
     phase.reset();
-    for (uint32_t r = 0; r < sol.patch_count_; ++r)
-      for (uint32_t e = 0; e < sol.patch_count_; ++e)
-        if (r != e) solver.refine_into(r, solver.make_link(r, e), threshold);
+    if (clustered) {
+      solver.build_clusters();
+      cluster_seconds = phase.seconds();
+      phase.reset();
+      solver.refine_any(RadiositySolver::kClusterBit, RadiositySolver::kClusterBit, threshold);
+    } else {
+      for (uint32_t r = 0; r < sol.patch_count_; ++r)
+        for (uint32_t e = 0; e < sol.patch_count_; ++e)
+          if (r != e) solver.refine_into(r, solver.make_link(r, e), threshold);
+    }
     link_seconds += phase.seconds();
     for (int it = 0; it < options.iterations; ++it) {
       phase.reset();
-      const bool refined = it > 0 && solver.refine_all(threshold);
+      bool refined = false;
+      if (it > 0) {
+        refined = solver.refine_all(threshold);
+        refined = solver.refine_clusters(threshold) || refined;
+      }
       link_seconds += phase.seconds();
       phase.reset();
+      if (clustered) solver.update_intensities();
       solver.gather();
+      if (clustered) solver.gather_clusters();
       const double change = solver.push_pull_all(floor);
       solve_seconds += phase.seconds();
       sol.iterations = it + 1;
@@ -823,6 +1209,8 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
   });
 
   sol.link_count = 0;
+  sol.cluster_link_count = solver.cluster_link_count();
+  sol.cluster_count = solver.tree ? solver.tree->nodes().size() : 0;
   size_t leaves = 0, from_emitters = 0, through_holes = 0;
   // Power leaving and arriving over all leaves (channel mean): equal in a closed
   // scene, so their ratio measures the transfers' missing (or extra) form factor.
@@ -855,6 +1243,9 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
   stats.set("radiosity/links", sol.link_count);
   stats.set("radiosity/links_by_kind/from_emitters", from_emitters);
   stats.set("radiosity/links_by_kind/through_holes", through_holes);
+  stats.set("radiosity/clusters", solver.tree ? solver.tree->nodes().size() : 0);
+  stats.set("radiosity/links_by_kind/patch_patch", sol.link_count);
+  stats.set("radiosity/links_by_kind/with_clusters", solver.cluster_link_count());
   stats.set("radiosity/iterations", sol.iterations);
   stats.set("radiosity/max_change", sol.max_change);
   stats.set("radiosity/visibility_rays", solver.visibility_rays);
@@ -863,7 +1254,13 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
   stats.set("memory/radiosity/nodes_bytes", node_bytes);
   stats.set("memory/radiosity/radiance_bytes", radiance_bytes);
   stats.set("memory/radiosity/links_bytes", link_bytes);
-  stats.set("memory/radiosity/solver_bytes", node_bytes + radiance_bytes + link_bytes);
+  const uint64_t cluster_bytes =
+      solver.tree ? solver.tree->memory_bytes() + solver.cluster_vis->memory_bytes() +
+                        solver.cluster_link_count() * sizeof(RadiositySolver::ClusterLink)
+                  : 0;
+  stats.set("memory/radiosity/clusters_bytes", cluster_bytes);
+  stats.set("memory/radiosity/solver_bytes", node_bytes + radiance_bytes + link_bytes + cluster_bytes);
+  stats.set("time/radiosity/cluster_build_s", cluster_seconds);
   stats.set("memory/packs/mapped_bytes", sol.textures_->mapped_bytes);
   stats.set("memory/packs/tables_bytes", sol.textures_->table_bytes);
   stats.set("time/radiosity/setup_s", setup_seconds);

@@ -61,6 +61,13 @@ namespace loom::render {
 //   darkens the indirect light; over-estimates at hinges (up to 0.62 pi L).
 enum class FormFactorRule { kPolygon, kDisk };
 
+// Whether links start from a cluster hierarchy of the initial patches (Smits et
+// al.: a binary tree of bounding boxes, alpha-links from and to clusters with
+// internal visibility from a software z-buffer) or from every pair of patches
+// (quadratic in the patch count). kAuto clusters above kClusterAutoPatches.
+enum class ClusteringRule { kAuto, kOn, kOff };
+inline constexpr size_t kClusterAutoPatches = 512;
+
 struct RadiosityOptions {
   // BFA oracle: a link is refined while the power it carries onto its receiver
   // exceeds eps times the scene's total emitted power (so eps has no unit).
@@ -71,6 +78,10 @@ struct RadiosityOptions {
   double tolerance = 1e-4;      // stop when no leaf's exitance changes by more than this (relative)
   int visibility_rays = 8;      // rays per link between jittered points (0: assume visible)
   FormFactorRule form_factors = FormFactorRule::kPolygon;
+  ClusteringRule clustering = ClusteringRule::kAuto;
+  // Solve the explicit scene instead: every textured quad replaced by its tiled
+  // micro-geometry (renderer/explicit_scene.h), every triangle an initial patch.
+  bool explicit_form = false;
   uint64_t seed = 1;
   int threads = 0;              // 0: all cores
 };
@@ -135,7 +146,9 @@ class RadiositySolution {
   // The leaf of `patch` containing (u, v) in [0,1]^2.
   uint32_t leaf_at(size_t patch, float u, float v) const;
 
-  size_t link_count = 0;
+  size_t link_count = 0;           // between (sub)patches
+  size_t cluster_link_count = 0;   // with a cluster at either end
+  size_t cluster_count = 0;
   int iterations = 0;
   double max_change = 0;   // relative change of the last sweep
   double solve_seconds = 0;

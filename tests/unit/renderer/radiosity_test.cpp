@@ -183,7 +183,7 @@ TEST(RadiosityMeshFurnace, TransmittingWallsLeakTheirTransmittanceOutside) {
   const double inside = double(le) / (1.0 - double(albedo));
   for (size_t p = 0; p < sol.patch_count(); ++p) {
     EXPECT_NEAR(double(sol.patch_radiance(p, 0).mean()), inside, 0.01 * inside) << "patch " << p;
-    EXPECT_NEAR(double(sol.patch_radiance(p, 1).mean()), transmittance * inside, 0.02 * transmittance * inside)
+    EXPECT_NEAR(double(sol.patch_radiance(p, 1).mean()), double(transmittance) * inside, 0.02 * double(transmittance) * inside)
         << "patch " << p;
   }
 }
