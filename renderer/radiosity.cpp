@@ -145,9 +145,16 @@ Vec2 root_uv(const Node& root, const Hit& hit, bool second, Vec3 point) {
 // Links between elements whose depths sum to less than this are refined on their
 // unoccluded transfer when no visibility ray gets through.
 constexpr int kCoarseDepth = 4;
+// Surfaces a visibility ray may pass through (textured patches, a cluster's own
+// patches) before it counts as blocked.
+constexpr int kMaxCrossings = 64;
 // Cluster links whose endpoints' tree depths sum to less than this are refined,
 // not dropped, when no visibility ray gets through.
 constexpr int kCoarseClusterDepth = 8;
+// A cluster link is a point transfer: its endpoints must lie this many radii
+// apart, or carry less than kNearPowerFraction of the oracle's threshold.
+constexpr float kClusterSeparation = 1.0f;
+constexpr double kNearPowerFraction = 0.05;
 
 }  // namespace
 
@@ -253,26 +260,36 @@ class RadiositySolver {
   // 0 past a plain patch, the product of the transparencies of the textured
   // patches crossed otherwise.
   float transmission(Vec3 from, Vec3 to, bool& crossed) const {
+    return transmission(from, to, crossed, [](uint32_t) { return false; }, false);
+  }
+
+  // The same, passing through the patches `skip(root)` names (a cluster's own,
+  // whose occlusion its z-buffer already counts); `any_skip`: whether there may be any.
+  template <typename Skip>
+  float transmission(Vec3 from, Vec3 to, bool& crossed, const Skip& skip, bool any_skip) const {
     Ray ray;
     ray.origin = from;
     ray.dir = to - from;
     ray.tmin = 0;
     ray.tmax = 1.0f;
-    if (!sol_.textures_ || sol_.textures_->list.empty()) return sol_.patch_rays_->occluded(ray) ? 0.0f : 1.0f;
+    const bool textured = sol_.textures_ && !sol_.textures_->list.empty();
+    if (!textured && !any_skip) return sol_.patch_rays_->occluded(ray) ? 0.0f : 1.0f;
     const float step = 1e-5f * sol_.scale_ / std::max(length(ray.dir), 1e-30f);
     float t = 1.0f;
-    for (int k = 0; k < kMaxTextureCrossings; ++k) {
+    for (int k = 0; k < kMaxCrossings; ++k) {
       const Hit hit = sol_.patch_rays_->intersect(ray);
       if (!hit.valid()) return t;
       const uint32_t root = sol_.prim_patch_[hit.prim_id];
       const Node& node = nodes_[root];
-      if (node.texture < 0) return 0.0f;
-      crossed = true;
-      const Vec3 p = ray.origin + ray.dir * hit.t;
-      const bool second = sol_.prim_second_[hit.prim_id] != 0;
-      const Vec2 uv = root_uv(node, hit, second, p);
-      t *= texture_of(node)->transparency_at(uv.x, uv.y, to_local(node, ray.dir));
-      if (!(t > 1e-6f)) return 0.0f;
+      if (!skip(root)) {
+        if (node.texture < 0) return 0.0f;
+        crossed = true;
+        const Vec3 p = ray.origin + ray.dir * hit.t;
+        const bool second = sol_.prim_second_[hit.prim_id] != 0;
+        const Vec2 uv = root_uv(node, hit, second, p);
+        t *= texture_of(node)->transparency_at(uv.x, uv.y, to_local(node, ray.dir));
+        if (!(t > 1e-6f)) return 0.0f;
+      }
       ray.tmin = hit.t + step + 1e-6f * hit.t;
       if (ray.tmin >= ray.tmax) return t;
     }
@@ -576,7 +593,9 @@ class RadiositySolver {
     uint16_t r_bin = 0;   // a patch receiver's incident bin toward the emitter
     uint8_t e_side = 0;   // a patch emitter's side facing the receiver
     float emitter_proj = 0;  // a patch emitter: area * |cos| toward the receiver (m^2)
+    Vec3 w;                  // unit direction emitter centre -> receiver centre
     float geom[2] = {0, 0};  // per receiver side: irradiance per unit intensity (1/m^2), visibility included
+    float bound = 0;         // the same without the receiver's cosines, both sides: an upper bound
   };
 
   std::unique_ptr<ClusterTree> tree;
@@ -584,8 +603,6 @@ class RadiositySolver {
   std::vector<ClusterElement> elements;       // one per initial patch
   std::vector<std::vector<ClusterLink>> cluster_in;  // per node: cluster links it receives
   std::vector<ClusterLink> cluster_rx;                // links a cluster receives
-  std::vector<std::vector<Rgb>> intensity;            // per cluster: per world bin (empty: unused)
-  std::vector<std::vector<uint8_t>> intensity_used;
   uint64_t cluster_links_made = 0;
 
   void build_clusters() {
@@ -606,12 +623,15 @@ class RadiositySolver {
     }
     tree = std::make_unique<ClusterTree>(ClusterTree::build(elements, 4));
     tree_depth_of_patch.assign(sol_.patch_count_, 0);
+    element_position.assign(sol_.patch_count_, 0);
+    for (uint32_t k = 0; k < tree->element_order().size(); ++k) element_position[tree->element_order()[k]] = k;
+    area_prefix.assign(sol_.patch_count_ + 1, 0.0);
+    for (size_t k = 0; k < sol_.patch_count_; ++k)
+      area_prefix[k + 1] = area_prefix[k] + double(nodes_[tree->element_order()[k]].area);
     for (uint32_t c = 0; c < tree->nodes().size(); ++c)
       if (tree->nodes()[c].is_leaf())
         for (uint32_t e : tree->elements_of(c)) tree_depth_of_patch[e] = tree->nodes()[c].depth + 1;
     cluster_vis = std::make_unique<ClusterVisibility>(*tree, elements, 4, 32);
-    intensity.resize(tree->nodes().size());
-    intensity_used.resize(tree->nodes().size());
     cluster_in.resize(nodes_.size());
   }
 
@@ -638,13 +658,18 @@ class RadiositySolver {
     return is_cluster(id) ? tree->nodes()[id & ~kClusterBit].area : nodes_[id].area;
   }
 
-  // A random point of an endpoint: on a random element (by index) of a cluster,
-  // uniform on a patch.
+  // A random point of an endpoint, uniform by area (over a cluster's patches).
   Vec3 endpoint_point(uint32_t id, Rng& rng) const {
     uint32_t node = id;
     if (is_cluster(id)) {
-      const auto list = tree->elements_of(id & ~kClusterBit);
-      node = list[std::min(size_t(rng.uniform() * float(list.size())), list.size() - 1)];
+      // A member by area: the prefix sums of the areas in element order.
+      const ClusterNode& c = tree->nodes()[id & ~kClusterBit];
+      const double lo = area_prefix[c.first_element], hi = area_prefix[c.first_element + c.element_count];
+      const double target = lo + double(rng.uniform()) * (hi - lo);
+      const auto first = area_prefix.begin() + c.first_element + 1;
+      const auto last = area_prefix.begin() + c.first_element + c.element_count;
+      const size_t k = size_t(std::upper_bound(first, last, target) - first);
+      node = tree->element_order()[c.first_element + std::min<size_t>(k, c.element_count - 1)];
     }
     const Node& n = nodes_[node];
     const float r1 = rng.uniform(), r2 = rng.uniform();
@@ -652,41 +677,39 @@ class RadiositySolver {
     return bilerp(nodes_[n.root].corners, uv.x, uv.y);
   }
 
-  // Visibility between two endpoints: jittered rays between their points, the
-  // part of each ray inside a cluster's own bounds left to its z-buffer.
+  // Whether initial patch `root` belongs to endpoint `id` (a cluster's member).
+  bool member_of(uint32_t id, uint32_t root) const {
+    if (!is_cluster(id)) return false;
+    const ClusterNode& c = tree->nodes()[id & ~kClusterBit];
+    const uint32_t p = element_position[root];
+    return p >= c.first_element && p < c.first_element + c.element_count;
+  }
+
+  // Visibility between two endpoints: jittered rays between their points, passing
+  // through a cluster's own patches (its z-buffer counts their occlusion).
   float endpoint_visibility(uint32_t receiver, uint32_t emitter) const {
     if (options_.visibility_rays == 0) return 1.0f;
     Rng rng(options_.seed ^ 0x9e3779b97f4a7c15ull, (uint64_t(receiver) << 32) | emitter);
+    const auto skip = [&](uint32_t root) { return member_of(receiver, root) || member_of(emitter, root); };
     float sum = 0;
     bool crossed = false;
     for (int k = 0; k < options_.visibility_rays; ++k) {
       Vec3 a = endpoint_point(receiver, rng), b = endpoint_point(emitter, rng);
-      // Leave each cluster's bounds before testing: its inside is its own z-buffer's.
-      auto clip_out = [&](uint32_t id, Vec3& from, Vec3 to) {
-        if (!is_cluster(id)) return;
-        // `from` lies in the cluster's bounds: move it to where the segment leaves them.
-        const ClusterNode& c = tree->nodes()[id & ~kClusterBit];
-        const Vec3 d = to - from;
-        float t_box = 1.0f;
-        for (int axis = 0; axis < 3; ++axis) {
-          const float da = axis == 0 ? d.x : (axis == 1 ? d.y : d.z);
-          const float fa = axis == 0 ? from.x : (axis == 1 ? from.y : from.z);
-          const float lo = axis == 0 ? c.lo.x : (axis == 1 ? c.lo.y : c.lo.z);
-          const float hi = axis == 0 ? c.hi.x : (axis == 1 ? c.hi.y : c.hi.z);
-          if (da > 0) t_box = std::min(t_box, (hi - fa) / da);
-          else if (da < 0) t_box = std::min(t_box, (lo - fa) / da);
-        }
-        from = from + d * std::clamp(t_box, 0.0f, 1.0f);
-      };
-      clip_out(receiver, a, b);
-      clip_out(emitter, b, a);
-      if (!(length(b - a) > 1e-6f * sol_.scale_)) {
+      const Vec3 d = b - a;
+      if (!(length(d) > 1e-6f * sol_.scale_)) {
         sum += 1;
         continue;
       }
-      const Vec3 dir = normalize(b - a);
-      const Vec3 from = a + dir * (1e-5f * sol_.scale_), to = b - dir * (1e-5f * sol_.scale_);
-      sum += transmission(from, to, crossed);
+      // A patch endpoint's ray leaves from the side facing the other end.
+      if (!is_cluster(receiver)) {
+        const Vec3 n = nodes_[receiver].normal;
+        a = offset_ray_origin(a, dot(n, d) >= 0 ? n : -n, sol_.scale_);
+      }
+      if (!is_cluster(emitter)) {
+        const Vec3 n = nodes_[emitter].normal;
+        b = offset_ray_origin(b, dot(n, d) <= 0 ? n : -n, sol_.scale_);
+      }
+      sum += transmission(a, b, crossed, skip, true);
     }
     return sum / float(options_.visibility_rays);
   }
@@ -700,8 +723,12 @@ class RadiositySolver {
     Vec3 w = cr - ce;
     const float dist = length(w);
     w = dist > 0 ? w / dist : Vec3(0, 0, 1);
+    l.w = w;
     l.w_bin = uint16_t(cluster_vis->bins().sphere_bin_of(w));
-    const float soft = std::pow(endpoint_radius(emitter), 2.0f);
+    // Softening as the disk formula's A / pi (a cluster's area spread over its
+    // bounds counts no more than its bounding sphere's cross-section).
+    const float re = endpoint_radius(emitter);
+    const float soft = std::min(endpoint_area(emitter) * kInvPi, re * re);
     if (!is_cluster(emitter)) {
       const Node& e = nodes_[emitter];
       const float c = dot(e.normal, w);
@@ -720,45 +747,54 @@ class RadiositySolver {
         const float r2 = dot(d, d);
         const float c = dot(r.normal, d) / std::sqrt(std::max(r2, 1e-30f));
         l.geom[c >= 0 ? 0 : 1] += qd.weight * std::fabs(c) / (r2 + soft) * v;
+        l.bound += qd.weight / (r2 + soft) * v;
       }
     } else {
       l.geom[0] = v / (dist * dist + soft);
+      l.bound = l.geom[0];
     }
     return l;
   }
 
-  // Radiant intensity (W/sr) of an endpoint toward world bin/direction w.
+  // Radiant intensity (W/sr) of a link's emitter toward its receiver: a patch's
+  // radiance times its projected area; a cluster's sum over its patches of
+  // radiance * area * |cos| toward the link's direction, each weighted by its
+  // visibility from outside the cluster (z-buffer of the direction's bin).
   Rgb emitter_intensity(const ClusterLink& l) const {
-    if (is_cluster(l.emitter)) return intensity[l.emitter & ~kClusterBit][l.w_bin];
-    return radiance(l.emitter, l.e_side)[l.e_bin] * l.emitter_proj;
-  }
-
-  Rgb compute_intensity(uint32_t cluster, int w_bin) const {
-    const Vec3 w = cluster_vis->bins().sphere_direction(w_bin);
+    if (!is_cluster(l.emitter)) return radiance(l.emitter, l.e_side)[l.e_bin] * l.emitter_proj;
+    const uint32_t cluster = l.emitter & ~kClusterBit;
     const auto list = tree->elements_of(cluster);
-    const auto vis = cluster_vis->fractions_in_bin(cluster, w_bin);
+    const auto vis = cluster_vis->fractions_in_bin(cluster, l.w_bin);
     Rgb sum;
     for (size_t k = 0; k < list.size(); ++k) {
       const Node& n = nodes_[list[k]];
-      const float c = dot(n.normal, w);
-      sum += sol_.radiance_toward(list[k], c >= 0 ? 0 : 1, c >= 0 ? w : w) * (n.area * std::fabs(c) * vis[k]);
+      const float c = dot(n.normal, l.w);
+      sum += sol_.radiance_toward(list[k], c >= 0 ? 0 : 1, l.w) * (n.area * std::fabs(c) * vis[k]);
     }
     return sum;
   }
 
-  void update_intensities() {
-    std::vector<std::pair<uint32_t, int>> todo;
-    for (uint32_t c = 0; c < intensity_used.size(); ++c)
-      for (size_t b = 0; b < intensity_used[c].size(); ++b)
-        if (intensity_used[c][b]) todo.emplace_back(c, int(b));
-    tbb::parallel_for(size_t(0), todo.size(), [&](size_t i) {
-      intensity[todo[i].first][size_t(todo[i].second)] = compute_intensity(todo[i].first, todo[i].second);
-    });
-  }
-
+  // The oracle's power for a cluster link: an upper bound of what it may carry,
+  // the cosines left out (1) at both ends. A point transfer's cosines come from
+  // one direction between the centres; the endpoints' elements see each other
+  // along others (coplanar clusters see each other edge-on, their members not),
+  // so only the bound says when a cluster link is safe.
   double cluster_link_power(const ClusterLink& l) const {
-    const double i = double(emitter_intensity(l).max_component());
-    return i * double(l.geom[0] + l.geom[1]) * double(endpoint_area(l.receiver));
+    Rgb i;
+    if (!is_cluster(l.emitter)) {
+      const Node& e = nodes_[l.emitter];
+      i = radiance(l.emitter, l.e_side)[l.e_bin] * e.area;
+    } else {
+      const uint32_t cluster = l.emitter & ~kClusterBit;
+      const auto list = tree->elements_of(cluster);
+      const auto vis = cluster_vis->fractions_in_bin(cluster, l.w_bin);
+      for (size_t k = 0; k < list.size(); ++k) {
+        const Node& n = nodes_[list[k]];
+        const float c = dot(n.normal, l.w);
+        i += sol_.radiance_toward(list[k], c >= 0 ? 0 : 1, l.w) * (n.area * std::max(vis[k], 0.0f));
+      }
+    }
+    return double(i.max_component()) * double(l.bound) * double(endpoint_area(l.receiver));
   }
 
   // The children of an endpoint for refinement: a cluster's sub-clusters or, for a
@@ -780,21 +816,14 @@ class RadiositySolver {
     return out;
   }
 
+  bool rx_sorted = false;
+
   void add_cluster_link(const ClusterLink& l) {
-    if (is_cluster(l.receiver))
+    if (is_cluster(l.receiver)) {
       cluster_rx.push_back(l);
-    else
+      rx_sorted = false;
+    } else {
       cluster_in[l.receiver].push_back(l);
-    if (is_cluster(l.emitter)) {
-      auto& used = intensity_used[l.emitter & ~kClusterBit];
-      if (used.empty()) {
-        used.assign(size_t(cluster_vis->bins().sphere_count()), 0);
-        intensity[l.emitter & ~kClusterBit].assign(used.size(), Rgb());
-      }
-      if (!used[l.w_bin]) {
-        used[l.w_bin] = 1;
-        intensity[l.emitter & ~kClusterBit][l.w_bin] = compute_intensity(l.emitter & ~kClusterBit, l.w_bin);
-      }
     }
   }
 
@@ -823,14 +852,13 @@ class RadiositySolver {
         if (endpoint_depth(receiver) + endpoint_depth(emitter) >= kCoarseClusterDepth) return;
       } else {
       // Power with the emitter's intensity as it stands (clusters: computed on use).
-      double power = 0;
-      if (is_cluster(emitter)) {
-        const Rgb i = compute_intensity(emitter & ~kClusterBit, l.w_bin);
-        power = double(i.max_component()) * double(l.geom[0] + l.geom[1]) * double(endpoint_area(receiver));
-      } else {
-        power = cluster_link_power(l);
-      }
-      if (!(power > threshold)) {
+      // Point transfers under-estimate close pairs (1/r^2 is convex): a cluster link
+      // must be separated by more than kClusterSeparation times the endpoints'
+      // radii, unless it carries a negligible power.
+      const double power = cluster_link_power(l);
+      const float dist = length(endpoint_centre(receiver) - endpoint_centre(emitter));
+      const bool separated = dist > kClusterSeparation * (rr + re);
+      if (separated ? !(power > threshold) : !(power > kNearPowerFraction * threshold)) {
         add_cluster_link(l);
         return;
       }
@@ -854,6 +882,8 @@ class RadiositySolver {
     return tree_depth_of_patch[nodes_[id].root] + nodes_[id].depth;
   }
   std::vector<int> tree_depth_of_patch;
+  std::vector<uint32_t> element_position;  // per initial patch: its index in the tree's element order
+  std::vector<double> area_prefix;         // sums of the areas in element order, from 0
 
   // Re-checks every cluster link against the oracle with the current radiances.
   bool refine_clusters(double threshold) {
@@ -896,22 +926,47 @@ class RadiositySolver {
       }
     });
     // Clusters receiving: the irradiance goes straight to their patches, each by
-    // its own cosine and its visibility inside the cluster.
-    for (const ClusterLink& l : cluster_rx) {
-      const Rgb i = emitter_intensity(l) * l.geom[0];
-      if (i.is_black()) continue;
-      const uint32_t c = l.receiver & ~kClusterBit;
-      const Vec3 w = cluster_vis->bins().sphere_direction(l.w_bin);
-      const Vec3 toward = -w;
-      const int back_bin = cluster_vis->bins().sphere_bin_of(toward);
-      const auto list = tree->elements_of(c);
-      const auto vis = cluster_vis->fractions_in_bin(c, back_bin);
-      tbb::parallel_for(size_t(0), list.size(), [&](size_t k) {
-        const Node& n = nodes_[list[k]];
-        const float cs = dot(n.normal, toward);
-        const int side = cs >= 0 ? 0 : 1;
-        gathered[n.offset + size_t(side) * n.bins + size_t(bin_toward(n, toward))] += i * (std::fabs(cs) * vis[k]);
+    // its own cosine and its visibility inside the cluster. Clusters of one tree
+    // depth are disjoint, so each depth's links run in parallel over their clusters.
+    if (cluster_rx.empty()) return;
+    if (!rx_sorted) {
+      std::sort(cluster_rx.begin(), cluster_rx.end(), [&](const ClusterLink& x, const ClusterLink& y) {
+        const int dx = tree->nodes()[x.receiver & ~kClusterBit].depth, dy = tree->nodes()[y.receiver & ~kClusterBit].depth;
+        return dx != dy ? dx < dy : x.receiver < y.receiver;
       });
+      rx_sorted = true;
+    }
+    size_t begin = 0;
+    while (begin < cluster_rx.size()) {
+      const int depth = tree->nodes()[cluster_rx[begin].receiver & ~kClusterBit].depth;
+      size_t end_depth = begin;
+      std::vector<size_t> starts;  // first link of each receiving cluster at this depth
+      while (end_depth < cluster_rx.size() && tree->nodes()[cluster_rx[end_depth].receiver & ~kClusterBit].depth == depth) {
+        if (end_depth == begin || cluster_rx[end_depth].receiver != cluster_rx[end_depth - 1].receiver)
+          starts.push_back(end_depth);
+        ++end_depth;
+      }
+      starts.push_back(end_depth);
+      tbb::parallel_for(size_t(0), starts.size() - 1, [&](size_t g) {
+        for (size_t li = starts[g]; li < starts[g + 1]; ++li) {
+          const ClusterLink& l = cluster_rx[li];
+          const Rgb i = emitter_intensity(l) * l.geom[0];
+          if (i.is_black()) continue;
+          const uint32_t c = l.receiver & ~kClusterBit;
+          const Vec3 toward = -l.w;
+          const int back_bin = cluster_vis->bins().sphere_bin_of(toward);
+          const auto list = tree->elements_of(c);
+          const auto vis = cluster_vis->fractions_in_bin(c, back_bin);
+          for (size_t k = 0; k < list.size(); ++k) {
+            const Node& n = nodes_[list[k]];
+            const float cs = dot(n.normal, toward);
+            const int side = cs >= 0 ? 0 : 1;
+            gathered[n.offset + size_t(side) * n.bins + size_t(bin_toward(n, toward))] +=
+                i * (std::fabs(cs) * vis[k]);
+          }
+        }
+      });
+      begin = end_depth;
     }
   }
 
@@ -1197,7 +1252,6 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
       }
       link_seconds += phase.seconds();
       phase.reset();
-      if (clustered) solver.update_intensities();
       solver.gather();
       if (clustered) solver.gather_clusters();
       const double change = solver.push_pull_all(floor);
