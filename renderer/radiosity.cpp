@@ -154,7 +154,7 @@ constexpr int kCoarseClusterDepth = 8;
 // A cluster link is a point transfer: its endpoints must lie this many radii
 // apart, or carry less than kNearPowerFraction of the oracle's threshold.
 constexpr float kClusterSeparation = 1.0f;
-constexpr double kNearPowerFraction = 0.05;
+constexpr double kNearPowerFraction = 0.0;
 
 }  // namespace
 
@@ -595,7 +595,7 @@ class RadiositySolver {
     float emitter_proj = 0;  // a patch emitter: area * |cos| toward the receiver (m^2)
     Vec3 w;                  // unit direction emitter centre -> receiver centre
     float geom[2] = {0, 0};  // per receiver side: irradiance per unit intensity (1/m^2), visibility included
-    float bound = 0;         // the same without the receiver's cosines, both sides: an upper bound
+    float bound = 0;         // upper bound of geom: no cosines, the endpoints' nearest distance
   };
 
   std::unique_ptr<ClusterTree> tree;
@@ -747,12 +747,13 @@ class RadiositySolver {
         const float r2 = dot(d, d);
         const float c = dot(r.normal, d) / std::sqrt(std::max(r2, 1e-30f));
         l.geom[c >= 0 ? 0 : 1] += qd.weight * std::fabs(c) / (r2 + soft) * v;
-        l.bound += qd.weight / (r2 + soft) * v;
       }
     } else {
       l.geom[0] = v / (dist * dist + soft);
-      l.bound = l.geom[0];
     }
+    // The bound: the endpoints' nearest possible members, facing each other.
+    const float nearest = std::max(dist - endpoint_radius(receiver) - re, 0.0f);
+    l.bound = v / (nearest * nearest + soft);
     return l;
   }
 
@@ -775,10 +776,12 @@ class RadiositySolver {
   }
 
   // The oracle's power for a cluster link: an upper bound of what it may carry,
-  // the cosines left out (1) at both ends. A point transfer's cosines come from
-  // one direction between the centres; the endpoints' elements see each other
-  // along others (coplanar clusters see each other edge-on, their members not),
-  // so only the bound says when a cluster link is safe.
+  // the cosines left out (1) at both ends and the distance the nearest members
+  // could have. A point transfer's cosines and distance come from the centres;
+  // the endpoints' members see each other along other directions (coplanar
+  // clusters see each other edge-on, their members not) and at other distances
+  // (1/r^2 varies by (d+r)^2/(d-r)^2 across a cluster), so only the bound says
+  // when a cluster link is safe.
   double cluster_link_power(const ClusterLink& l) const {
     Rgb i;
     if (!is_cluster(l.emitter)) {

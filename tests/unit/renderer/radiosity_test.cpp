@@ -342,3 +342,76 @@ TEST(RadiosityRoom, SimpleRoomWithMeshesSolvesAndMatchesThePathTracer) {
 
 }  // namespace
 }  // namespace loom::render
+
+namespace loom::render {
+namespace {
+
+// The furnace once more, each wall tessellated into 12 x 12 squares (1728 mesh
+// triangles, albedo 0.5, Le 1), solved with clustering: links start from the
+// root cluster's self-link instead of all 3 million patch pairs. Energy is
+// conserved and the mean reaches Le / (1 - a) = 2 (measured: 2.0016, power in
+// / out 1.001 at eps 1e-4; bound 1%, the visibility rays' noise); single leaves
+// along the box's edges, which receive point transfers from clusters on the
+// adjacent face, err by up to 22% (measured; the near field of a point
+// transfer, docs: README "Radiosity"), so each leaf within 25%.
+TEST(RadiosityClusters, TessellatedFurnaceConservesEnergy) {
+  const std::string dir = ::testing::TempDir();
+  const int k = 12;
+  {
+    std::ofstream obj(dir + "/tessellated.obj");
+    obj << "mtllib tessellated.mtl\nusemtl wall\n";
+    // Each face: origin and two edges whose cross product points into the box.
+    const std::array<std::array<Vec3, 3>, 6> faces = {{{Vec3(0, 0, 0), Vec3(0, 0, 1), Vec3(1, 0, 0)},
+                                                        {Vec3(0, 1, 0), Vec3(1, 0, 0), Vec3(0, 0, 1)},
+                                                        {Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0, 1, 0)},
+                                                        {Vec3(0, 0, 1), Vec3(0, 1, 0), Vec3(1, 0, 0)},
+                                                        {Vec3(0, 0, 0), Vec3(0, 1, 0), Vec3(0, 0, 1)},
+                                                        {Vec3(1, 0, 0), Vec3(0, 0, 1), Vec3(0, 1, 0)}}};
+    int v = 1;
+    for (const auto& f : faces)
+      for (int i = 0; i < k; ++i)
+        for (int j = 0; j < k; ++j) {
+          const Vec3 p0 = f[0] + f[1] * (float(i) / k) + f[2] * (float(j) / k);
+          const Vec3 p1 = p0 + f[1] * (1.0f / k), p2 = p1 + f[2] * (1.0f / k), p3 = p0 + f[2] * (1.0f / k);
+          for (const Vec3& p : {p0, p1, p2, p3}) obj << "v " << p.x << " " << p.y << " " << p.z << "\n";
+          obj << "f " << v << " " << v + 1 << " " << v + 2 << "\nf " << v << " " << v + 2 << " " << v + 3 << "\n";
+          v += 4;
+        }
+    std::ofstream mtl(dir + "/tessellated.mtl");
+    mtl << "newmtl wall\nKd 0.5\nKe 1\n";
+  }
+  auto scene = parse_scene(R"({"camera": {"eye": [0.5, 0.5, 0.5], "look_at": [0.9, 0.6, 0.7]},
+                               "objects": [{"type": "mesh", "file": "tessellated.obj"}]})",
+                           "tessellated.json", dir);
+  ASSERT_TRUE(scene.is_ok()) << scene.message();
+  RadiosityOptions o;
+  o.eps = 1e-4;
+  o.clustering = ClusteringRule::kOn;
+  Stats stats;
+  auto sol = solve_radiosity(*scene, o, stats);
+  ASSERT_TRUE(sol.is_ok()) << sol.message();
+  ASSERT_EQ(sol->patch_count(), size_t(12 * k * k));
+  double mean = 0, area = 0, worst = 0;
+  for (const RadiosityLeaf& l : sol->leaves()) {
+    const double r = double(l.radiance_front.mean());
+    ASSERT_TRUE(std::isfinite(r));
+    worst = std::max(worst, std::fabs(r / 2.0 - 1.0));
+    mean += r * double(l.area);
+    area += double(l.area);
+  }
+  mean /= area;
+  const double in = stats.json()["radiosity"]["power"]["incoming_w"].get<double>();
+  const double out = stats.json()["radiosity"]["power"]["outgoing_w"].get<double>();
+  std::printf("clustered furnace: %zu clusters, %zu patch links + %zu cluster links (all pairs: %zu), mean %.4f, "
+              "worst leaf %.3f, power in/out %.4f\n",
+              sol->cluster_count, sol->link_count, sol->cluster_link_count, sol->patch_count() * sol->patch_count(),
+              mean, worst, in / out);
+  EXPECT_NEAR(mean, 2.0, 0.02);
+  EXPECT_NEAR(in / out, 1.0, 0.01);
+  EXPECT_LT(worst, 0.25);
+  EXPECT_GT(sol->cluster_link_count, 0u);
+  EXPECT_LT(sol->link_count + sol->cluster_link_count, sol->patch_count() * sol->patch_count() / 4);
+}
+
+}  // namespace
+}  // namespace loom::render
