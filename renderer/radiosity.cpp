@@ -1069,6 +1069,54 @@ std::vector<RadiosityLeaf> RadiositySolution::leaves() const {
   return out;
 }
 
+Rgb RadiositySolution::interpolated_radiance(uint32_t patch, Vec2 uv, Vec3 view_dir) const {
+  const uint32_t leaf = leaf_at(patch, uv.x, uv.y);
+  const Node& l = nodes_[leaf];
+  const int side = dot(l.normal, view_dir) < 0 ? 0 : 1;
+  // The value at a point (u, v) of the root, or beyond its sides in a textured
+  // quad's neighbouring tile; elsewhere beyond a side, nothing (weight 0).
+  auto value_at = [&](float u, float v, Rgb& out) {
+    uint32_t root = patch;
+    if (u < 0 || u > 1 || v < 0 || v > 1) {
+      if (nodes_[patch].triangle || neighbours_.size() <= patch) return false;
+      const int k = u < 0 ? 0 : (u > 1 ? 1 : (v < 0 ? 2 : 3));
+      if ((u < 0 || u > 1) && (v < 0 || v > 1)) return false;  // diagonal: left to the others
+      const int32_t nb = neighbours_[patch][size_t(k)];
+      if (nb < 0) return false;
+      root = uint32_t(nb);
+      u = u < 0 ? u + 1 : (u > 1 ? u - 1 : u);
+      v = v < 0 ? v + 1 : (v > 1 ? v - 1 : v);
+    }
+    out = radiance_toward(leaf_at(root, u, v), side, -view_dir);
+    return true;
+  };
+  // Bilinear between the leaf's centre value and its neighbours' toward the point.
+  const float h = l.size;
+  const float cu = l.u0 + 0.5f * h, cv = l.v0 + 0.5f * h;
+  const float fu = (uv.x - cu) / h, fv = (uv.y - cv) / h;  // in [-0.5, 0.5]
+  const float su = fu < 0 ? -1.0f : 1.0f, sv = fv < 0 ? -1.0f : 1.0f;
+  const float wu = std::fabs(fu), wv = std::fabs(fv);
+  Rgb v00 = radiance_toward(leaf, side, -view_dir), v10, v01, v11;
+  const bool has10 = value_at(cu + su * h, cv, v10);
+  const bool has01 = value_at(cu, cv + sv * h, v01);
+  const bool has11 = has10 && has01 && value_at(cu + su * h, cv + sv * h, v11);
+  Rgb sum = v00 * ((1 - wu) * (1 - wv));
+  float weight = (1 - wu) * (1 - wv);
+  if (has10) {
+    sum += v10 * (wu * (1 - wv));
+    weight += wu * (1 - wv);
+  }
+  if (has01) {
+    sum += v01 * ((1 - wu) * wv);
+    weight += (1 - wu) * wv;
+  }
+  if (has11) {
+    sum += v11 * (wu * wv);
+    weight += wu * wv;
+  }
+  return sum / weight;
+}
+
 uint32_t RadiositySolution::leaf_at(size_t patch, float u, float v) const {
   auto n = static_cast<uint32_t>(patch);
   while (nodes_[n].first_child >= 0) {
@@ -1163,6 +1211,7 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
     if (obj.texture >= 0) {
       // m x n tiles, each one period of the sample (DESIGN §2).
       const float m = float(obj.repeat_m), nn = float(obj.repeat_n);
+      const auto first = uint32_t(sol.nodes_.size());
       for (int j = 0; j < obj.repeat_n; ++j)
         for (int i = 0; i < obj.repeat_m; ++i) {
           const float u0 = float(i) / m, u1 = float(i + 1) / m, v0 = float(j) / nn, v1 = float(j + 1) / nn;
@@ -1170,6 +1219,18 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
                      bilerp(obj.vertices, u0, v1)},
                     false, obj.texture, Rgb(), Rgb(), Rgb());
         }
+      // Each tile's neighbours in the quad, for the preview's interpolation.
+      if (sol.nodes_.size() - first == size_t(obj.repeat_m) * size_t(obj.repeat_n)) {
+        sol.neighbours_.resize(sol.nodes_.size(), {-1, -1, -1, -1});
+        for (int j = 0; j < obj.repeat_n; ++j)
+          for (int i = 0; i < obj.repeat_m; ++i) {
+            auto& nb = sol.neighbours_[first + uint32_t(j * obj.repeat_m + i)];
+            if (i > 0) nb[0] = int32_t(first) + j * obj.repeat_m + i - 1;
+            if (i + 1 < obj.repeat_m) nb[1] = int32_t(first) + j * obj.repeat_m + i + 1;
+            if (j > 0) nb[2] = int32_t(first) + (j - 1) * obj.repeat_m + i;
+            if (j + 1 < obj.repeat_n) nb[3] = int32_t(first) + (j + 1) * obj.repeat_m + i;
+          }
+      }
       continue;
     }
     if (obj.material < 0 || size_t(obj.material) >= scene.materials.size())
@@ -1351,9 +1412,7 @@ Image render_radiosity_preview(const RadiositySolution& solution, const SceneCam
             const Node& root = nodes[patch];
             const Vec3 p = ray.origin + ray.dir * hit.t;
             const Vec2 uv = root_uv(root, hit, solution.prim_second_[hit.prim_id] != 0, p);
-            const uint32_t leaf = solution.leaf_at(patch, uv.x, uv.y);
-            const int side = dot(nodes[leaf].normal, ray.dir) < 0 ? 0 : 1;
-            sum += solution.radiance_toward(leaf, side, -ray.dir) * throughput;
+            sum += solution.interpolated_radiance(patch, uv, ray.dir) * throughput;
             if (root.texture < 0) break;
             throughput *= solution.textures_->list[size_t(root.texture)]->transparency_at(uv.x, uv.y,
                                                                                          to_local(root, ray.dir));

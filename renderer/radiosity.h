@@ -143,6 +143,12 @@ class RadiositySolution {
   // pointing away from the surface on that side); plain patches ignore the direction.
   Rgb radiance_toward(uint32_t node, int side, Vec3 world_dir) const;
   std::vector<RadiosityLeaf> leaves() const;
+  // What the preview shows at (u, v) of initial patch `patch`, seen along
+  // `view_dir`: the leaves' radiance toward the viewer (on the side it faces),
+  // interpolated bilinearly between the centres of the leaf there and its
+  // neighbours (across tiles of the same textured quad too), so that a solution
+  // reads smooth where it is smooth.
+  Rgb interpolated_radiance(uint32_t patch, Vec2 uv, Vec3 view_dir) const;
   // The leaf of `patch` containing (u, v) in [0,1]^2.
   uint32_t leaf_at(size_t patch, float u, float v) const;
 
@@ -165,6 +171,7 @@ class RadiositySolution {
   std::shared_ptr<RayScene> patch_rays_;   // the initial patches' triangles
   std::vector<uint32_t> prim_patch_;       // patch_rays_ primitive -> initial patch
   std::vector<uint8_t> prim_second_;       // 1: the primitive is its quad's triangle (v0, v2, v3)
+  std::vector<std::array<int32_t, 4>> neighbours_;  // per textured tile: its -u, +u, -v, +v tiles (-1: none)
 };
 
 // Solves the scene. Packs are opened and their tables checked here, meshes
@@ -176,8 +183,9 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
 // Direct view of a solution: per pixel, the mean over a grid x grid of sub-pixel
 // rays (the path tracer's box filter) of the radiance each ray meets: at every
 // textured patch it crosses, that patch's outgoing radiance toward the camera
-// (its hemisphere bin), then on through its holes by the transparency; at the
-// first plain patch, its radiance on the side facing the camera. 0 on a miss.
+// (its hemisphere bin, interpolated across leaves: interpolated_radiance), then
+// on through its holes by the transparency; at the first plain patch, its
+// radiance on the side facing the camera. 0 on a miss.
 Image render_radiosity_preview(const RadiositySolution& solution, const SceneCamera& camera, int width, int height,
                                int grid = 4);
 
