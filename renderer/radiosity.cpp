@@ -152,9 +152,8 @@ constexpr int kMaxCrossings = 64;
 // not dropped, when no visibility ray gets through.
 constexpr int kCoarseClusterDepth = 8;
 // A cluster link is a point transfer: its endpoints must lie this many radii
-// apart, or carry less than kNearPowerFraction of the oracle's threshold.
+// apart; nearer pairs are always refined.
 constexpr float kClusterSeparation = 1.0f;
-constexpr double kNearPowerFraction = 0.0;
 
 }  // namespace
 
@@ -852,7 +851,12 @@ class RadiositySolver {
       ClusterLink l = make_cluster_link(receiver, emitter);
       if (l.geom[0] == 0 && l.geom[1] == 0) {
         // No ray got through: refine coarse pairs (they may be partly open), drop fine ones.
-        if (endpoint_depth(receiver) + endpoint_depth(emitter) >= kCoarseClusterDepth) return;
+        // Near pairs (not kClusterSeparation apart) are refined whatever their
+        // depth: their centre rays say little about their members' (a room-sized
+        // triangle clustered with micro-geometry behind a wicker).
+        if (endpoint_depth(receiver) + endpoint_depth(emitter) >= kCoarseClusterDepth &&
+            length(endpoint_centre(receiver) - endpoint_centre(emitter)) > kClusterSeparation * (rr + re))
+          return;
       } else {
       // Power with the emitter's intensity as it stands (clusters: computed on use).
       // Point transfers under-estimate close pairs (1/r^2 is convex): a cluster link
@@ -861,7 +865,11 @@ class RadiositySolver {
       const double power = cluster_link_power(l);
       const float dist = length(endpoint_centre(receiver) - endpoint_centre(emitter));
       const bool separated = dist > kClusterSeparation * (rr + re);
-      if (separated ? !(power > threshold) : !(power > kNearPowerFraction * threshold)) {
+      // Near pairs are never kept: their power estimate reads each member's
+      // z-buffer visibility in the bin of the centre-to-centre direction, which can
+      // hide the only emitter (a lamp seen edge-on) and read 0 for a pair whose
+      // members exchange much (lamp -> a wall triangle: 20% of the room's power).
+      if (separated && !(power > threshold)) {
         add_cluster_link(l);
         return;
       }

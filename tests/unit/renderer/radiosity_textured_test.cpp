@@ -477,10 +477,9 @@ RoomMeasure measure_room(const RadiositySolution& sol) {
 // Tolerance 10%: with the brick alone (no wicker) the two forms agree to 1.4% on
 // the walls, 3.9% on the ceiling and 5.6% on the brick's absorbed power (eps 1e-3;
 // the packs' Monte Carlo error is < 1% on a wall mean at 1024 samples per cell and bin).
-// DISABLED: with the wicker the explicit solve loses 20% of the emitted power
-// (absorbs 1.995 W of 2.513 W) and is 16% asymmetric between the mirror-symmetric
-// walls z = 0 and z = 1; walls differ 12-33% (see the report). Enable once fixed.
-TEST(RadiosityTexturedExplicit, DISABLED_RoomAgreesWithItsExplicitForm) {
+// With the wicker the explicit solve once lost 20% of the emitted power through
+// near cluster links kept at zero estimated power; it now absorbs 2.45 of 2.51 W.
+TEST(RadiosityTexturedExplicit, RoomAgreesWithItsExplicitForm) {
   REQUIRE_PACKS();
   const auto t0 = std::chrono::steady_clock::now();
   const Scene scene = parse_or_die(textured_room());
