@@ -732,7 +732,7 @@ class RadiositySolver {
       const Node& e = nodes_[emitter];
       const float c = dot(e.normal, w);
       l.e_side = c >= 0 ? 0 : 1;
-      l.e_bin = uint16_t(bin_toward(e, c >= 0 ? w : w));
+      l.e_bin = uint16_t(bin_toward(e, w));
       l.emitter_proj = e.area * std::fabs(c);
     }
     const float v = endpoint_visibility(receiver, emitter);
@@ -831,9 +831,7 @@ class RadiositySolver {
 
   // Links receiver <- emitter where at least one is a cluster (or both are the
   // same cluster: its self-link, always split into its children's pairs),
-  // refined by the oracle. Overlapping clusters may link: the transfer's
-  // softening (the emitter's radius squared) keeps them finite, and the oracle
-  // refines those that carry power.
+  // refined by the oracle on the link's power bound.
   void refine_any(uint32_t receiver, uint32_t emitter, double threshold) {
     if (receiver == emitter) {
       if (!is_cluster(receiver)) return;  // a patch does not light itself
@@ -847,32 +845,21 @@ class RadiositySolver {
       return;
     }
     const float rr = endpoint_radius(receiver), re = endpoint_radius(emitter);
-    {
-      ClusterLink l = make_cluster_link(receiver, emitter);
+    // Point transfers under-estimate close pairs (1/r^2 is convex), and a near
+    // pair's power estimate reads each member's z-buffer visibility in the bin of
+    // the centre-to-centre direction, which can hide the only emitter (a lamp
+    // seen edge-on reads 0 for a pair whose members exchange 20% of a room's
+    // power): pairs not kClusterSeparation radii apart are always refined.
+    const bool separated =
+        length(endpoint_centre(receiver) - endpoint_centre(emitter)) > kClusterSeparation * (rr + re);
+    if (separated) {
+      const ClusterLink l = make_cluster_link(receiver, emitter);
       if (l.geom[0] == 0 && l.geom[1] == 0) {
         // No ray got through: refine coarse pairs (they may be partly open), drop fine ones.
-        // Near pairs (not kClusterSeparation apart) are refined whatever their
-        // depth: their centre rays say little about their members' (a room-sized
-        // triangle clustered with micro-geometry behind a wicker).
-        if (endpoint_depth(receiver) + endpoint_depth(emitter) >= kCoarseClusterDepth &&
-            length(endpoint_centre(receiver) - endpoint_centre(emitter)) > kClusterSeparation * (rr + re))
-          return;
-      } else {
-      // Power with the emitter's intensity as it stands (clusters: computed on use).
-      // Point transfers under-estimate close pairs (1/r^2 is convex): a cluster link
-      // must be separated by more than kClusterSeparation times the endpoints'
-      // radii, unless it carries a negligible power.
-      const double power = cluster_link_power(l);
-      const float dist = length(endpoint_centre(receiver) - endpoint_centre(emitter));
-      const bool separated = dist > kClusterSeparation * (rr + re);
-      // Near pairs are never kept: their power estimate reads each member's
-      // z-buffer visibility in the bin of the centre-to-centre direction, which can
-      // hide the only emitter (a lamp seen edge-on) and read 0 for a pair whose
-      // members exchange much (lamp -> a wall triangle: 20% of the room's power).
-      if (separated && !(power > threshold)) {
+        if (endpoint_depth(receiver) + endpoint_depth(emitter) >= kCoarseClusterDepth) return;
+      } else if (!(cluster_link_power(l) > threshold)) {
         add_cluster_link(l);
         return;
-      }
       }
     }
     // Split the larger cluster (a patch only when the other end is a patch-sized cluster).

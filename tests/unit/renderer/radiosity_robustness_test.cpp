@@ -22,29 +22,17 @@ namespace {
 
 using test::parse_or_die;
 
-// One plain quad of a test scene.
-struct QuadSpec {
-  std::string material;
-  std::array<Vec3, 4> v;
-};
-
-// The quad (a, b, c, d) wound so that its front faces `toward` (a point on the
-// front side); the scene format's normal is (v1 - v0) x (v3 - v0).
-QuadSpec facing(const std::string& material, Vec3 a, Vec3 b, Vec3 c, Vec3 d, Vec3 toward) {
-  const Vec3 n = cross(b - a, d - a);
-  const Vec3 centre = (a + b + c + d) * 0.25f;
-  if (dot(n, toward - centre) >= 0) return {material, {a, b, c, d}};
-  return {material, {a, d, c, b}};
-}
-
-std::string vec_json(Vec3 p) { return fmt::format("[{:.9g}, {:.9g}, {:.9g}]", p.x, p.y, p.z); }
+using test::facing;
+using test::mat;
+using test::QuadSpec;
+using test::vec_json;
 
 // A scene of plain quads; `materials` is the JSON object's body.
 std::string scene_text(const std::string& materials, const std::vector<QuadSpec>& quads) {
   std::string objects;
   for (const QuadSpec& q : quads) {
     if (!objects.empty()) objects += ",\n";
-    objects += fmt::format(R"(  {{"type": "quad", "material": "{}", "vertices": [{}, {}, {}, {}]}})", q.material,
+    objects += fmt::format(R"(  {{"type": "quad", {}, "vertices": [{}, {}, {}, {}]}})", q.what,
                            vec_json(q.v[0]), vec_json(q.v[1]), vec_json(q.v[2]), vec_json(q.v[3]));
   }
   return fmt::format(R"({{
@@ -102,17 +90,17 @@ constexpr float kTLightLe = 10.0f;
 std::vector<QuadSpec> t_junction_box() {
   const Vec3 in{1.0f, 0.5f, 0.5f};  // inside (on the divider's plane, but any side of the box faces it)
   std::vector<QuadSpec> q;
-  q.push_back(facing("wall", {0, 0, 0}, {2, 0, 0}, {2, 0, 1}, {0, 0, 1}, in));  // floor, under both
-  q.push_back(facing("wall", {0, 1, 0}, {2, 1, 0}, {2, 1, 1}, {0, 1, 1}, in));  // ceiling
-  q.push_back(facing("wall", {0, 0, 0}, {2, 0, 0}, {2, 1, 0}, {0, 1, 0}, in));  // front z = 0
-  q.push_back(facing("wall", {0, 0, 1}, {2, 0, 1}, {2, 1, 1}, {0, 1, 1}, in));  // back z = 1
-  q.push_back(facing("wall", {0, 0, 0}, {0, 1, 0}, {0, 1, 1}, {0, 0, 1}, in));  // left x = 0
-  q.push_back(facing("wall", {2, 0, 0}, {2, 1, 0}, {2, 1, 1}, {2, 0, 1}, in));  // right x = 2
+  q.push_back(facing(mat("wall"), {0, 0, 0}, {2, 0, 0}, {2, 0, 1}, {0, 0, 1}, in));  // floor, under both
+  q.push_back(facing(mat("wall"), {0, 1, 0}, {2, 1, 0}, {2, 1, 1}, {0, 1, 1}, in));  // ceiling
+  q.push_back(facing(mat("wall"), {0, 0, 0}, {2, 0, 0}, {2, 1, 0}, {0, 1, 0}, in));  // front z = 0
+  q.push_back(facing(mat("wall"), {0, 0, 1}, {2, 0, 1}, {2, 1, 1}, {0, 1, 1}, in));  // back z = 1
+  q.push_back(facing(mat("wall"), {0, 0, 0}, {0, 1, 0}, {0, 1, 1}, {0, 0, 1}, in));  // left x = 0
+  q.push_back(facing(mat("wall"), {2, 0, 0}, {2, 1, 0}, {2, 1, 1}, {2, 0, 1}, in));  // right x = 2
   // The divider, two quads meeting at z = 0.5, front toward the lit side.
-  q.push_back(facing("wall", {1, 0, 0}, {1, 1, 0}, {1, 1, 0.5f}, {1, 0, 0.5f}, {0, 0.5f, 0.25f}));
-  q.push_back(facing("wall", {1, 0, 0.5f}, {1, 1, 0.5f}, {1, 1, 1}, {1, 0, 1}, {0, 0.5f, 0.75f}));
+  q.push_back(facing(mat("wall"), {1, 0, 0}, {1, 1, 0}, {1, 1, 0.5f}, {1, 0, 0.5f}, {0, 0.5f, 0.25f}));
+  q.push_back(facing(mat("wall"), {1, 0, 0.5f}, {1, 1, 0.5f}, {1, 1, 1}, {1, 0, 1}, {0, 0.5f, 0.75f}));
   // The light, 0.4 x 0.4 just under the ceiling of the left compartment, facing down.
-  q.push_back(facing("lamp", {0.3f, 0.98f, 0.3f}, {0.7f, 0.98f, 0.3f}, {0.7f, 0.98f, 0.7f}, {0.3f, 0.98f, 0.7f},
+  q.push_back(facing(mat("lamp"), {0.3f, 0.98f, 0.3f}, {0.7f, 0.98f, 0.3f}, {0.7f, 0.98f, 0.7f}, {0.3f, 0.98f, 0.7f},
                      {0.5f, 0, 0.5f}));
   return q;
 }
@@ -186,26 +174,26 @@ std::string small_patches_scene() {
   const Vec3 in{0.5f, 0.5f, 0.5f};
   const Vec3 up{0.5f, 1.0f, 0.5f};
   std::vector<QuadSpec> q;
-  q.push_back(facing("wall", {0, 0, 0}, {1, 0, 0}, {1, 0, 1}, {0, 0, 1}, in));
-  q.push_back(facing("wall", {0, 1, 0}, {1, 1, 0}, {1, 1, 1}, {0, 1, 1}, in));
-  q.push_back(facing("wall", {0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {0, 1, 0}, in));
-  q.push_back(facing("wall", {0, 0, 1}, {1, 0, 1}, {1, 1, 1}, {0, 1, 1}, in));
-  q.push_back(facing("wall", {0, 0, 0}, {0, 1, 0}, {0, 1, 1}, {0, 0, 1}, in));
-  q.push_back(facing("wall", {1, 0, 0}, {1, 1, 0}, {1, 1, 1}, {1, 0, 1}, in));
-  q.push_back(facing("lamp", {0.3f, 0.99f, 0.3f}, {0.7f, 0.99f, 0.3f}, {0.7f, 0.99f, 0.7f}, {0.3f, 0.99f, 0.7f},
+  q.push_back(facing(mat("wall"), {0, 0, 0}, {1, 0, 0}, {1, 0, 1}, {0, 0, 1}, in));
+  q.push_back(facing(mat("wall"), {0, 1, 0}, {1, 1, 0}, {1, 1, 1}, {0, 1, 1}, in));
+  q.push_back(facing(mat("wall"), {0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {0, 1, 0}, in));
+  q.push_back(facing(mat("wall"), {0, 0, 1}, {1, 0, 1}, {1, 1, 1}, {0, 1, 1}, in));
+  q.push_back(facing(mat("wall"), {0, 0, 0}, {0, 1, 0}, {0, 1, 1}, {0, 0, 1}, in));
+  q.push_back(facing(mat("wall"), {1, 0, 0}, {1, 1, 0}, {1, 1, 1}, {1, 0, 1}, in));
+  q.push_back(facing(mat("lamp"), {0.3f, 0.99f, 0.3f}, {0.7f, 0.99f, 0.3f}, {0.7f, 0.99f, 0.7f}, {0.3f, 0.99f, 0.7f},
                      {0.5f, 0, 0.5f}));
   const float s = 1e-4f;
   // Tiny square (1e-4 of the box) floating 1e-4 over the floor, facing up.
-  q.push_back(facing("white", {0.5f, s, 0.5f}, {0.5f + s, s, 0.5f}, {0.5f + s, s, 0.5f + s}, {0.5f, s, 0.5f + s}, up));
+  q.push_back(facing(mat("white"), {0.5f, s, 0.5f}, {0.5f + s, s, 0.5f}, {0.5f + s, s, 0.5f + s}, {0.5f, s, 0.5f + s}, up));
   // Tiny square right under the light (1e-4 below it), facing the light.
-  q.push_back(facing("white", {0.5f, 0.99f - s, 0.5f}, {0.5f + s, 0.99f - s, 0.5f}, {0.5f + s, 0.99f - s, 0.5f + s},
+  q.push_back(facing(mat("white"), {0.5f, 0.99f - s, 0.5f}, {0.5f + s, 0.99f - s, 0.5f}, {0.5f + s, 0.99f - s, 0.5f + s},
                      {0.5f, 0.99f - s, 0.5f + s}, up));
   // Sliver 1 x 1e-4 standing on the floor along x at z = 0.25 (aspect 1e-4).
-  q.push_back(facing("white", {0, 0, 0.25f}, {1, 0, 0.25f}, {1, s, 0.25f}, {0, s, 0.25f}, {0.5f, 0.5f, 0}));
+  q.push_back(facing(mat("white"), {0, 0, 0.25f}, {1, 0, 0.25f}, {1, s, 0.25f}, {0, s, 0.25f}, {0.5f, 0.5f, 0}));
   // Sliver 1 x 1e-4 lying flat 1e-4 over the floor along z at x = 0.75.
-  q.push_back(facing("white", {0.75f, s, 0}, {0.75f + s, s, 0}, {0.75f + s, s, 1}, {0.75f, s, 1}, up));
+  q.push_back(facing(mat("white"), {0.75f, s, 0}, {0.75f + s, s, 0}, {0.75f + s, s, 1}, {0.75f, s, 1}, up));
   // Sliver hanging 1e-4 under the light's edge, vertical.
-  q.push_back(facing("white", {0.3f, 0.99f - s, 0.3f}, {0.7f, 0.99f - s, 0.3f}, {0.7f, 0.99f - 2 * s, 0.3f},
+  q.push_back(facing(mat("white"), {0.3f, 0.99f - s, 0.3f}, {0.7f, 0.99f - s, 0.3f}, {0.7f, 0.99f - 2 * s, 0.3f},
                      {0.3f, 0.99f - 2 * s, 0.3f}, {0.5f, 0.5f, 0.5f}));
   return scene_text(fmt::format(R"("wall": {{"albedo": [0.5, 0.5, 0.5]}}, "white": {{"albedo": [{0}, {0}, {0}]}},
                                    "lamp": {{"albedo": [0, 0, 0], "emission": [{1}, {1}, {1}]}})",
@@ -256,9 +244,9 @@ constexpr float kTouchLe = 1.0f;
 
 std::string touching_scene(bool standing_in_middle) {
   std::vector<QuadSpec> q;
-  q.push_back(facing("floor", {0, 0, 0}, {1, 0, 0}, {1, 0, 1}, {0, 0, 1}, {0.5f, 1, 0.5f}));
+  q.push_back(facing(mat("floor"), {0, 0, 0}, {1, 0, 0}, {1, 0, 1}, {0, 0, 1}, {0.5f, 1, 0.5f}));
   const float x = standing_in_middle ? 0.5f : 0.0f;
-  q.push_back(facing("lamp", {x, 0, 0}, {x, 1, 0}, {x, 1, 1}, {x, 0, 1}, {1, 0.5f, 0.5f}));  // front toward +x
+  q.push_back(facing(mat("lamp"), {x, 0, 0}, {x, 1, 0}, {x, 1, 1}, {x, 0, 1}, {1, 0.5f, 0.5f}));  // front toward +x
   return scene_text(fmt::format(R"("floor": {{"albedo": [0.5, 0.5, 0.5]}}, "lamp": {{"albedo": [0, 0, 0], "emission": [{0}, {0}, {0}]}})",
                                 kTouchLe),
                     q);
@@ -352,12 +340,12 @@ std::string grazing_scene(float tilt_from_floor_deg) {
   const float t = tilt_from_floor_deg * float(kPiD) / 180.0f;
   const float h = 1e-3f;
   std::vector<QuadSpec> q;
-  q.push_back(facing("floor", {0, 0, 0}, {1, 0, 0}, {1, 0, 1}, {0, 0, 1}, {0.5f, 1, 0.5f}));
+  q.push_back(facing(mat("floor"), {0, 0, 0}, {1, 0, 0}, {1, 0, 1}, {0, 0, 1}, {0.5f, 1, 0.5f}));
   // Light from (0, h) along (cos t, sin t) in the x-y plane, 1 long, 1 deep in z.
   const Vec3 a{0, h, 0}, b{std::cos(t), h + std::sin(t), 0};
   const Vec3 n{-std::sin(t), std::cos(t), 0};  // its upper normal; the front faces the floor: -n side
   const Vec3 mid = (a + b) * 0.5f + Vec3{0, 0, 0.5f};
-  q.push_back(facing("lamp", a, b, b + Vec3{0, 0, 1}, a + Vec3{0, 0, 1}, mid - n));
+  q.push_back(facing(mat("lamp"), a, b, b + Vec3{0, 0, 1}, a + Vec3{0, 0, 1}, mid - n));
   return scene_text(fmt::format(R"("floor": {{"albedo": [0.5, 0.5, 0.5]}}, "lamp": {{"albedo": [0, 0, 0], "emission": [{0}, {0}, {0}]}})",
                                 kTouchLe),
                     q);

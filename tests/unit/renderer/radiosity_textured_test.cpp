@@ -139,26 +139,11 @@ PackRanges pack_ranges(const fs::path& path, Side side) {
 // ---------------------------------------------------------------------------
 // Scene text.
 
-std::string vec_json(Vec3 p) { return fmt::format("[{:.9g}, {:.9g}, {:.9g}]", p.x, p.y, p.z); }
-
-// One quad: `what` is `"material": "x"` or `"texture": "t", "repeat": [m, n]`.
-struct QuadSpec {
-  std::string what;
-  std::array<Vec3, 4> v;
-};
-
-// (a, b, c, d) wound so that its front faces `toward`.
-QuadSpec facing(const std::string& what, Vec3 a, Vec3 b, Vec3 c, Vec3 d, Vec3 toward) {
-  const Vec3 n = cross(b - a, d - a);
-  const Vec3 centre = (a + b + c + d) * 0.25f;
-  if (dot(n, toward - centre) >= 0) return {what, {a, b, c, d}};
-  return {what, {a, d, c, b}};
-}
-
-std::string mat(const std::string& name) { return fmt::format(R"("material": "{}")", name); }
-std::string tex(const std::string& name, int m, int n) {
-  return fmt::format(R"("texture": "{}", "repeat": [{}, {}])", name, m, n);
-}
+using test::facing;
+using test::mat;
+using test::QuadSpec;
+using test::tex;
+using test::vec_json;
 
 std::string scene_text(const std::string& materials, const std::string& textures, const std::vector<QuadSpec>& quads) {
   std::string objects;

@@ -1,11 +1,13 @@
 // Analytic test scenes shared by the renderer's tests.
 #pragma once
 
+#include <array>
 #include <string>
 
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include "common/math.h"
 #include "formats/scene.h"
 
 namespace loom::render::test {
@@ -32,6 +34,28 @@ inline std::string furnace_scene(float albedo, float emission, int size) {
       {{"type": "quad", "material": "wall", "vertices": [[0,0,0],[0,1,0],[0,1,1],[0,0,1]]}},
       {{"type": "quad", "material": "wall", "vertices": [[1,0,0],[1,0,1],[1,1,1],[1,1,0]]}}
     ]}})", albedo, emission, size);
+}
+
+// Scene-text building blocks for quads.
+inline std::string vec_json(Vec3 p) { return fmt::format("[{:.9g}, {:.9g}, {:.9g}]", p.x, p.y, p.z); }
+inline std::string mat(const std::string& name) { return fmt::format(R"("material": "{}")", name); }
+inline std::string tex(const std::string& name, int m, int n) {
+  return fmt::format(R"("texture": "{}", "repeat": [{}, {}])", name, m, n);
+}
+
+// One quad: `what` is mat(name) or tex(name, m, n).
+struct QuadSpec {
+  std::string what;
+  std::array<Vec3, 4> v;
+};
+
+// The quad (a, b, c, d) wound so that its front faces `toward` (a point on the
+// front side); the scene format's normal is (v1 - v0) x (v3 - v0).
+inline QuadSpec facing(const std::string& what, Vec3 a, Vec3 b, Vec3 c, Vec3 d, Vec3 toward) {
+  const Vec3 n = cross(b - a, d - a);
+  const Vec3 centre = (a + b + c + d) * 0.25f;
+  if (dot(n, toward - centre) >= 0) return {what, {a, b, c, d}};
+  return {what, {a, d, c, b}};
 }
 
 }  // namespace loom::render::test
