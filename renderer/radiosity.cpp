@@ -602,7 +602,6 @@ class RadiositySolver {
   std::vector<ClusterElement> elements;       // one per initial patch
   std::vector<std::vector<ClusterLink>> cluster_in;  // per node: cluster links it receives
   std::vector<ClusterLink> cluster_rx;                // links a cluster receives
-  uint64_t cluster_links_made = 0;
 
   void build_clusters() {
     elements.resize(sol_.patch_count_);
@@ -714,7 +713,6 @@ class RadiositySolver {
   }
 
   ClusterLink make_cluster_link(uint32_t receiver, uint32_t emitter) {
-    ++cluster_links_made;
     ClusterLink l;
     l.receiver = receiver;
     l.emitter = emitter;

@@ -65,17 +65,7 @@ Vec3 centroid(const RadiosityLeaf& leaf) {
   return (leaf.corners[0] + leaf.corners[1] + leaf.corners[2] + leaf.corners[3]) * 0.25f;
 }
 
-bool finite_non_negative(Rgb c) { return is_finite(c) && c.r >= 0 && c.g >= 0 && c.b >= 0; }
-
-// Every leaf's four values finite and >= 0; returns the number of bad leaves.
-int count_bad_leaves(const RadiositySolution& sol) {
-  int bad = 0;
-  for (const RadiosityLeaf& l : sol.leaves())
-    if (!finite_non_negative(l.radiance_front) || !finite_non_negative(l.radiance_back) ||
-        !finite_non_negative(l.irradiance_front) || !finite_non_negative(l.irradiance_back) || !(l.area > 0))
-      ++bad;
-  return bad;
-}
+using test::count_bad_leaves;
 
 // ---------------------------------------------------------------------------
 // a) T-junction: a 2 x 1 x 1 box split by a divider at x = 1 into a lit and a

@@ -188,16 +188,7 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
-bool finite_non_negative(Rgb c) { return is_finite(c) && c.r >= 0 && c.g >= 0 && c.b >= 0; }
-
-int count_bad_leaves(const RadiositySolution& sol) {
-  int bad = 0;
-  for (const RadiosityLeaf& l : sol.leaves())
-    if (!finite_non_negative(l.radiance_front) || !finite_non_negative(l.radiance_back) ||
-        !finite_non_negative(l.irradiance_front) || !finite_non_negative(l.irradiance_back) || !(l.area > 0))
-      ++bad;
-  return bad;
-}
+using test::count_bad_leaves;
 
 Vec3 centroid(const RadiosityLeaf& leaf) {
   return (leaf.corners[0] + leaf.corners[1] + leaf.corners[2] + leaf.corners[3]) * 0.25f;

@@ -9,6 +9,7 @@
 
 #include "common/math.h"
 #include "formats/scene.h"
+#include "renderer/radiosity.h"
 
 namespace loom::render::test {
 
@@ -56,6 +57,18 @@ inline QuadSpec facing(const std::string& what, Vec3 a, Vec3 b, Vec3 c, Vec3 d, 
   const Vec3 centre = (a + b + c + d) * 0.25f;
   if (dot(n, toward - centre) >= 0) return {what, {a, b, c, d}};
   return {what, {a, d, c, b}};
+}
+
+// The number of a solution's leaves with a non-finite or negative radiance or
+// irradiance on either side, or no area.
+inline int count_bad_leaves(const RadiositySolution& sol) {
+  const auto ok = [](Rgb c) { return is_finite(c) && c.r >= 0 && c.g >= 0 && c.b >= 0; };
+  int bad = 0;
+  for (const RadiosityLeaf& l : sol.leaves())
+    if (!ok(l.radiance_front) || !ok(l.radiance_back) || !ok(l.irradiance_front) || !ok(l.irradiance_back) ||
+        !(l.area > 0))
+      ++bad;
+  return bad;
 }
 
 }  // namespace loom::render::test
