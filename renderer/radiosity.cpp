@@ -283,10 +283,7 @@ class RadiositySolver {
       if (!skip(root)) {
         if (node.texture < 0) return 0.0f;
         crossed = true;
-        const Vec3 p = ray.origin + ray.dir * hit.t;
-        const bool second = sol_.prim_second_[hit.prim_id] != 0;
-        const Vec2 uv = root_uv(node, hit, second, p);
-        t *= texture_of(node)->transparency_at(uv.x, uv.y, to_local(node, ray.dir));
+        t *= sol_.transparency_at(root, sol_.hit_uv(hit, ray), ray.dir);
         if (!(t > 1e-6f)) return 0.0f;
       }
       ray.tmin = hit.t + step + 1e-6f * hit.t;
@@ -1062,6 +1059,15 @@ std::vector<RadiosityLeaf> RadiositySolution::leaves() const {
   return out;
 }
 
+Vec2 RadiositySolution::hit_uv(const Hit& hit, const Ray& ray) const {
+  return root_uv(nodes_[prim_patch_[hit.prim_id]], hit, prim_second_[hit.prim_id] != 0, ray.origin + ray.dir * hit.t);
+}
+
+float RadiositySolution::transparency_at(uint32_t patch, Vec2 uv, Vec3 toward_light) const {
+  const Node& n = nodes_[patch];
+  return textures_->list[size_t(n.texture)]->transparency_at(uv.x, uv.y, to_local(n, toward_light));
+}
+
 Rgb RadiositySolution::interpolated_radiance(uint32_t patch, Vec2 uv, Vec3 view_dir) const {
   const uint32_t leaf = leaf_at(patch, uv.x, uv.y);
   const Node& l = nodes_[leaf];
@@ -1402,13 +1408,10 @@ Image render_radiosity_preview(const RadiositySolution& solution, const SceneCam
             const Hit hit = solution.patch_rays_->intersect(ray);
             if (!hit.valid()) break;
             const uint32_t patch = solution.prim_patch_[hit.prim_id];
-            const Node& root = nodes[patch];
-            const Vec3 p = ray.origin + ray.dir * hit.t;
-            const Vec2 uv = root_uv(root, hit, solution.prim_second_[hit.prim_id] != 0, p);
+            const Vec2 uv = solution.hit_uv(hit, ray);
             sum += solution.interpolated_radiance(patch, uv, ray.dir) * throughput;
-            if (root.texture < 0) break;
-            throughput *= solution.textures_->list[size_t(root.texture)]->transparency_at(uv.x, uv.y,
-                                                                                         to_local(root, ray.dir));
+            if (nodes[patch].texture < 0) break;
+            throughput *= solution.transparency_at(patch, uv, ray.dir);
             ray.tmin = hit.t + step + 1e-6f * hit.t;
           }
         }

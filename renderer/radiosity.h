@@ -163,6 +163,11 @@ class RadiositySolution {
   friend Result<RadiositySolution> solve_radiosity(const Scene&, const RadiosityOptions&, Stats&);
   friend Image render_radiosity_preview(const RadiositySolution&, const SceneCamera&, int, int, int);
   friend class RadiositySolver;
+  // (u, v) on its initial patch of a hit in patch_rays_ along `ray`.
+  Vec2 hit_uv(const Hit& hit, const Ray& ray) const;
+  // Transparency of textured initial patch `patch` at (u, v) (finest cell) for
+  // light arriving from `toward_light` (world; its side picks the table).
+  float transparency_at(uint32_t patch, Vec2 uv, Vec3 toward_light) const;
   std::vector<Node> nodes_;
   std::vector<Rgb> radiance_;   // per node, at Node::offset: side 0 bins, then side 1 bins
   size_t patch_count_ = 0;

@@ -29,6 +29,21 @@ RadiositySolution solve_or_die(const Scene& scene, const RadiosityOptions& optio
   return std::move(sol).value();
 }
 
+// Every patch of a converged furnace: front radiance `expected` within 1% per
+// channel, nothing on the back (the outside sees no light).
+void expect_furnace(const RadiositySolution& sol, double expected, const char* label) {
+  double worst = 0;
+  for (size_t p = 0; p < sol.patch_count(); ++p) {
+    const Rgb l = sol.patch_radiance(p, 0);
+    worst = std::max(worst, std::fabs(double(l.mean()) / expected - 1.0));
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(double(l[c]), expected, 0.01 * expected) << "patch " << p << " channel " << c;
+    EXPECT_EQ(sol.patch_radiance(p, 1).max_component(), 0.0f) << "patch " << p;
+  }
+  std::printf("%s: worst patch relative error %.4g after %d sweeps\n", label, worst, sol.iterations);
+  EXPECT_LT(sol.max_change, 1e-6);
+  EXPECT_LT(sol.iterations, 200);
+}
+
 RadiosityOptions furnace_options() {
   RadiosityOptions o;
   o.eps = 2e-5;
@@ -74,17 +89,7 @@ TEST(RadiosityFurnace, EveryPatchReachesLeOverOneMinusAlbedo) {
   const Scene scene = parse_or_die(furnace_scene(albedo, le, 8));
   const RadiositySolution sol = solve_or_die(scene, furnace_options());
   ASSERT_EQ(sol.patch_count(), 6u);
-  const double expected = double(le) / (1.0 - double(albedo));
-  double worst = 0;
-  for (size_t p = 0; p < sol.patch_count(); ++p) {
-    const Rgb l = sol.patch_radiance(p, 0);
-    worst = std::max(worst, std::fabs(double(l.mean()) / expected - 1.0));
-    for (int c = 0; c < 3; ++c) EXPECT_NEAR(double(l[c]), expected, 0.01 * expected) << "patch " << p << " channel " << c;
-    EXPECT_EQ(sol.patch_radiance(p, 1).max_component(), 0.0f) << "patch " << p;
-  }
-  std::printf("furnace: worst patch relative error %.4g after %d sweeps\n", worst, sol.iterations);
-  EXPECT_LT(sol.max_change, 1e-6);
-  EXPECT_LT(sol.iterations, 200);
+  expect_furnace(sol, double(le) / (1.0 - double(albedo)), "furnace");
 }
 
 // The furnace again, walls made of mesh triangles: an inward-facing OBJ cube (each
@@ -154,18 +159,8 @@ TEST(RadiosityMeshFurnace, EveryTriangleReachesLeOverOneMinusAlbedo) {
   const Scene scene = mesh_furnace_scene("furnace_a05", albedo, le);
   const RadiositySolution sol = solve_or_die(scene, mesh_furnace_options());
   ASSERT_EQ(sol.patch_count(), 12u);
-  const double expected = double(le) / (1.0 - double(albedo));
-  double worst = 0;
-  for (size_t p = 0; p < sol.patch_count(); ++p) {
-    EXPECT_NEAR(double(sol.nodes()[p].area), 0.5, 1e-6) << "patch " << p;
-    const Rgb l = sol.patch_radiance(p, 0);
-    worst = std::max(worst, std::fabs(double(l.mean()) / expected - 1.0));
-    for (int c = 0; c < 3; ++c) EXPECT_NEAR(double(l[c]), expected, 0.01 * expected) << "patch " << p << " channel " << c;
-    EXPECT_EQ(sol.patch_radiance(p, 1).max_component(), 0.0f) << "patch " << p;
-  }
-  std::printf("triangle furnace: worst patch relative error %.4g after %d sweeps\n", worst, sol.iterations);
-  EXPECT_LT(sol.max_change, 1e-6);
-  EXPECT_LT(sol.iterations, 200);
+  for (size_t p = 0; p < sol.patch_count(); ++p) EXPECT_NEAR(double(sol.nodes()[p].area), 0.5, 1e-6) << "patch " << p;
+  expect_furnace(sol, double(le) / (1.0 - double(albedo)), "triangle furnace");
 }
 
 // Radiosity has no transmission yet: a mesh material with Tf is refused, by name.
@@ -349,10 +344,10 @@ namespace {
 // The furnace once more, each wall tessellated into 12 x 12 squares (1728 mesh
 // triangles, albedo 0.5, Le 1), solved with clustering: links start from the
 // root cluster's self-link instead of all 3 million patch pairs. Energy is
-// conserved and the mean reaches Le / (1 - a) = 2 (measured: 2.0016, power in
-// / out 1.001 at eps 1e-4; bound 1%, the visibility rays' noise); single leaves
+// conserved and the mean reaches Le / (1 - a) = 2 (measured: 2.0137, power in
+// / out 1.007 at eps 1e-4; bound 1%, the visibility rays' noise); single leaves
 // along the box's edges, which receive point transfers from clusters on the
-// adjacent face, err by up to 22% (measured; the near field of a point
+// adjacent face, err by up to 18% (measured; the near field of a point
 // transfer, docs: README "Radiosity"), so each leaf within 25%.
 TEST(RadiosityClusters, TessellatedFurnaceConservesEnergy) {
   const std::string dir = ::testing::TempDir();
