@@ -1,65 +1,31 @@
-// Ray tracing in the infinite periodic tiling of a sample (DESIGN §2).
-//
-// Wrap-around rather than instancing: a ray is traced against the one tile's
-// triangles inside the current cell's prism; when it leaves through a side it
-// re-enters through the opposite side (translated by one period) and goes on,
-// until it hits a triangle or leaves the slab through z_max (front) or z_min
-// (back). Because a prepared sample lies inside the tile prism, this is exactly
-// the infinite tiling, and both sides of a seam see the same world.
+// The baker's view of the periodic tiling (common/periodic_tracer.h): a
+// PeriodicTracer over a prepared sample, which it keeps a pointer to.
 #pragma once
-
-#include <cstdint>
-#include <memory>
 
 #include "baker/sample.h"
 #include "common/bins.h"
-#include "common/embree.h"
-#include "common/status.h"
+#include "common/periodic_tracer.h"
 
 namespace loom::bake {
 
-enum class TraceEnd : uint8_t {
-  kHit,        // hit a triangle
-  kExitFront,  // left the slab upward (through z_max)
-  kExitBack,   // left the slab downward (through z_min)
-  kLost,       // ran along the slab for more cells than kMaxCellCrossings (grazing); counted as absorbed
-};
+using loom::PeriodicHit;
+using loom::TraceEnd;
 
-struct PeriodicHit {
-  TraceEnd end = TraceEnd::kLost;
-  uint32_t triangle = kInvalidId;  // index into the sample's triangles (kHit only)
-  Vec3 point;                      // hit point, x and y wrapped into [0,1) (kHit only)
-  Vec3 normal;                     // unit geometric normal (v1-v0)x(v2-v0) of the triangle
-  float distance = 0;              // length travelled along the ray (tile units, unit direction)
-  uint32_t queries = 0;            // Embree queries made (one per cell the ray crossed)
-};
-
-class PeriodicScene {
+class PeriodicScene : public PeriodicTracer {
  public:
-  // A grazing ray may cross this many cells before it is declared lost.
-  static constexpr int kMaxCellCrossings = 4096;
-
-  static Result<PeriodicScene> build(const Sample& sample);
-
-  // Traces from `origin` (tile space, any x and y: they are wrapped) along the
-  // unit direction `dir`. The caller offsets origins off surfaces.
-  PeriodicHit trace(Vec3 origin, Vec3 dir) const;
-  // True when the ray leaves the slab (either way) without hitting anything.
-  bool escapes(Vec3 origin, Vec3 dir) const;
-
+  // The sample must outlive the scene.
+  static Result<PeriodicScene> build(const Sample& sample) {
+    auto tracer = PeriodicTracer::build(sample.mesh.positions, sample.mesh.indices, sample.z_min, sample.z_max);
+    if (!tracer) return tracer.status();
+    PeriodicScene scene;
+    static_cast<PeriodicTracer&>(scene) = std::move(tracer).value();
+    scene.sample_ = &sample;
+    return scene;
+  }
   const Sample& sample() const { return *sample_; }
-  float z_min() const { return z_min_; }
-  float z_max() const { return z_max_; }
-  const RayScene& rays() const { return *rays_; }
-  // A safe ray-origin offset for points of this sample (tile units).
-  float epsilon() const { return epsilon_; }
 
  private:
   const Sample* sample_ = nullptr;
-  float z_min_ = 0, z_max_ = 0;
-  float epsilon_ = 1e-5f;
-  std::shared_ptr<RayDevice> device_;
-  std::unique_ptr<RayScene> rays_;
 };
 
 }  // namespace loom::bake

@@ -8,9 +8,11 @@
 
 #include "common/image.h"
 #include "common/stats.h"
+#include "formats/pack.h"
 #include "formats/scene.h"
 #include "common/mesh.h"
 #include "renderer/explicit_scene.h"
+#include "renderer/gather.h"
 #include "renderer/path_tracer.h"
 #include "renderer/radiosity.h"
 #include "renderer/render_scene.h"
@@ -20,11 +22,17 @@ namespace {
 struct Options {
   std::string scene;
   std::string output;
-  std::string method = "path";
+  std::string method = "gather";
   std::string preview;
   std::string stats;
   std::string export_explicit;
-  int spp = 16;
+  int spp = 0;  // 0: the method's default (path 16, gather 9)
+  double eps_gather = 0.1;
+  int gather_rays = 1;
+  int levels = 0;
+  bool no_self_shadow = false;
+  bool no_interreflection = false;
+  bool no_virtual = false;
   double eps = 1e-3;
   int iterations = 100;
   uint64_t seed = 1;
@@ -62,7 +70,10 @@ int run(const Options& opt) {
   if (opt.output.empty()) return fail("nothing to do: give -o OUT.exr (or --export-explicit OUT.obj)");
 
   Result<Image> image = Image();
-  if (opt.method == "radiosity") {
+  if (opt.method == "radiosity" || opt.method == "gather") {
+    if (opt.method == "gather" && opt.explicit_form)
+      return fail("--method gather renders textured scenes; use --method radiosity --explicit or --method path for "
+                  "the explicit one");
     render::RadiosityOptions ro;
     ro.eps = opt.eps;
     ro.iterations = opt.iterations;
@@ -74,16 +85,34 @@ int run(const Options& opt) {
                                               : render::ClusteringRule::kAuto;
     auto solution = render::solve_radiosity(*scene, ro, stats);
     if (!solution) return fail(solution.message());
-    phase.reset();
-    const int width = opt.width > 0 ? opt.width : scene->camera.width;
-    const int height = opt.height > 0 ? opt.height : scene->camera.height;
-    image = render::render_radiosity_preview(*solution, scene->camera, width, height);
-    stats.set("time/preview_s", phase.seconds());
     std::printf("loom-render: radiosity%s: %zu patches, %zu clusters, %zu links (%zu with clusters), %d iterations "
                 "(last change %.2g), %.2f s\n",
                 opt.explicit_form ? " (explicit scene)" : "", solution->patch_count(), solution->cluster_count,
                 solution->link_count + solution->cluster_link_count, solution->cluster_link_count,
                 solution->iterations, solution->max_change, solution->solve_seconds);
+    phase.reset();
+    if (opt.method == "radiosity") {
+      const int width = opt.width > 0 ? opt.width : scene->camera.width;
+      const int height = opt.height > 0 ? opt.height : scene->camera.height;
+      image = render::render_radiosity_preview(*solution, scene->camera, width, height);
+      stats.set("time/preview_s", phase.seconds());
+    } else {
+      render::GatherOptions go;
+      go.spp = opt.spp > 0 ? opt.spp : 9;
+      go.eps_gather = opt.eps_gather;
+      go.gather_rays = opt.gather_rays;
+      go.levels = opt.levels;
+      go.self_shadow = !opt.no_self_shadow;
+      go.interreflection = !opt.no_interreflection;
+      go.virtual_ray_tracing = !opt.no_virtual;
+      go.seed = opt.seed;
+      go.threads = opt.threads;
+      go.width = opt.width;
+      go.height = opt.height;
+      go.progress = !opt.quiet;
+      image = render::render_gather(*scene, *solution, go, stats);
+      if (!image) return fail(fmt::format("{}: {}", opt.scene, image.message()));
+    }
   } else {
     phase.reset();
     auto geometry = render::RenderScene::build(*scene);
@@ -91,7 +120,7 @@ int run(const Options& opt) {
     stats.set("time/build_s", phase.seconds());
     stats.set("scene/triangles", geometry->triangles().size());
     render::PathTracerOptions pt;
-    pt.spp = opt.spp;
+    pt.spp = opt.spp > 0 ? opt.spp : 16;
     pt.seed = opt.seed;
     pt.threads = opt.threads;
     pt.width = opt.width;
@@ -118,16 +147,17 @@ int run(const Options& opt) {
 
   std::printf("loom-render: wrote %s%s%s\n", opt.output.c_str(), opt.preview.empty() ? "" : " and ",
               opt.preview.c_str());
-  if (opt.method != "path") {
+  if (opt.method == "radiosity") {
     std::printf("loom-render: %dx%d direct view of the radiosity solution, %.2f s total\n", image->width(),
                 image->height(), total.seconds());
     return 0;
   }
   const auto& j = stats.json();
   const double rays = j["rays"]["total"].get<double>();
-  const double render_s = j["time"]["render_s"].get<double>();
-  std::printf("loom-render: %dx%d, %d spp, %.2f s render (%.2f s total), %.1f M rays, %.2f M rays/s, peak %.0f MiB\n",
-              image->width(), image->height(), opt.spp, render_s, total.seconds(), rays * 1e-6,
+  const double render_s =
+      opt.method == "path" ? j["time"]["render_s"].get<double>() : j["time"]["gather"]["render_s"].get<double>();
+  std::printf("loom-render: %s %dx%d, %d spp, %.2f s render (%.2f s total), %.1f M rays, %.2f M rays/s, peak %.0f MiB\n",
+              opt.method.c_str(), image->width(), image->height(), j["samples"]["per_pixel"].get<int>(), render_s, total.seconds(), rays * 1e-6,
               render_s > 0 ? rays * 1e-6 / render_s : 0.0, double(peak_resident_bytes()) / (1024.0 * 1024.0));
   return 0;
 }
@@ -144,16 +174,31 @@ int main(int argc, char** argv) {
   app.add_option("--export-explicit", opt.export_explicit,
                  "Write the explicit scene (textured quads replaced by their tiled micro-geometry) as OBJ+MTL");
   app.add_option("--method", opt.method,
-                 "Rendering method: path (the unbiased reference path tracer; textured quads are drawn in their "
+                 "Rendering method: gather (default: radiosity, then ray-traced final gathering with virtual ray tracing "
+                 "below the pyramid), path (the unbiased reference path tracer; textured quads are drawn in their "
                  "explicit form) or radiosity (directional hierarchical radiosity with clustering, written as a direct "
                  "view of the solution)")
-      ->check(CLI::IsMember({"path", "radiosity"}));
+      ->check(CLI::IsMember({"gather", "path", "radiosity"}));
   app.add_option("--eps", opt.eps,
                  "Radiosity: BFA refinement bound, relative to the scene's emitted power (e.g. 1e-3 .. 1e-5)")
       ->check(CLI::Range(1e-9, 1.0));
   app.add_option("--iterations", opt.iterations, "Radiosity: most gathering sweeps (1..10000)")
       ->check(CLI::Range(1, 10000));
-  app.add_option("--spp", opt.spp, "Samples per pixel (1..1048576)")->check(CLI::Range(1, loom::render::kMaxSpp));
+  app.add_option("--spp", opt.spp, "Samples (sub-pixel rays) per pixel, 1..1048576 (default: 9 for gather, 16 for path)")
+      ->check(CLI::Range(1, loom::render::kMaxSpp));
+  app.add_option("--eps-gather", opt.eps_gather,
+                 "Gather: an element whose irradiance varies across a leaf by more than this fraction of the leaf's "
+                 "irradiance is traced stochastically (its gathering list) instead of interpolated (1e-4..1e6)")
+      ->check(CLI::Range(1e-4, 1e6));
+  app.add_option("--gather-rays", opt.gather_rays, "Gather: rays per gathering-list element and shading point (1..256)")
+      ->check(CLI::Range(1, loom::render::kMaxGatherRays));
+  app.add_option("--levels", opt.levels,
+                 "Gather: use only the top LEVELS levels of every pack's pyramid (0 = all), virtual ray tracing below")
+      ->check(CLI::Range(0, loom::kPackMaxLevels));
+  app.add_flag("--no-self-shadow", opt.no_self_shadow, "Gather: no self-shadowing in virtual ray tracing");
+  app.add_flag("--no-interreflection", opt.no_interreflection,
+               "Gather: no texture-scale inter-reflection (F_i) in virtual ray tracing");
+  app.add_flag("--no-virtual", opt.no_virtual, "Gather: no virtual ray tracing (the bottom level below the pyramid)");
   app.add_option("--seed", opt.seed, "Random seed; the same seed gives the same image on any thread count");
   app.add_option("--threads", opt.threads, "Worker threads (0 = all cores, at most 1024)")
       ->check(CLI::Range(0, loom::render::kMaxThreads));

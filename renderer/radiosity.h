@@ -163,6 +163,7 @@ class RadiositySolution {
   friend Result<RadiositySolution> solve_radiosity(const Scene&, const RadiosityOptions&, Stats&);
   friend Image render_radiosity_preview(const RadiositySolution&, const SceneCamera&, int, int, int);
   friend class RadiositySolver;
+  friend class Gatherer;  // renderer/gather.cpp reads the hierarchy and the patches' rays
   // (u, v) on its initial patch of a hit in patch_rays_ along `ray`.
   Vec2 hit_uv(const Hit& hit, const Ray& ray) const;
   // Transparency of textured initial patch `patch` at (u, v) (finest cell) for

@@ -1,9 +1,11 @@
-#include "baker/periodic_tracer.h"
+#include "common/periodic_tracer.h"
+
+#include <algorithm>
 
 #include <cmath>
 #include <limits>
 
-namespace loom::bake {
+namespace loom {
 
 namespace {
 
@@ -15,26 +17,26 @@ float wrap01(float v) {
 
 }  // namespace
 
-Result<PeriodicScene> PeriodicScene::build(const Sample& sample) {
-  if (sample.mesh.triangle_count() == 0) return error("the sample has no triangles");
-  if (!(sample.z_max > sample.z_min)) return error("the sample's slab is empty (z_min {} >= z_max {})", sample.z_min, sample.z_max);
-  PeriodicScene scene;
-  scene.sample_ = &sample;
-  scene.z_min_ = sample.z_min;
-  scene.z_max_ = sample.z_max;
-  const float extent = std::max({1.0f, std::fabs(sample.z_min), std::fabs(sample.z_max)});
-  scene.epsilon_ = 2e-5f * extent;
+Result<PeriodicTracer> PeriodicTracer::build(std::span<const Vec3> positions, std::span<const uint32_t> indices,
+                                            float z_min, float z_max) {
+  if (indices.size() < 3) return error("the sample has no triangles");
+  if (!(z_max > z_min)) return error("the sample's slab is empty (z_min {} >= z_max {})", z_min, z_max);
+  PeriodicTracer tracer;
+  tracer.z_min_ = z_min;
+  tracer.z_max_ = z_max;
+  const float extent = std::max({1.0f, std::fabs(z_min), std::fabs(z_max)});
+  tracer.epsilon_ = 2e-5f * extent;
   auto device = RayDevice::create();
   if (!device) return device.status();
-  scene.device_ = *device;
-  scene.rays_ = std::make_unique<RayScene>(scene.device_);
-  auto id = scene.rays_->add_triangles(sample.mesh.positions, sample.mesh.indices);
+  tracer.device_ = *device;
+  tracer.rays_ = std::make_shared<RayScene>(tracer.device_);
+  auto id = tracer.rays_->add_triangles(positions, indices);
   if (!id) return id.status();
-  LOOM_RETURN_IF_ERROR(scene.rays_->commit());
-  return scene;
+  LOOM_RETURN_IF_ERROR(tracer.rays_->commit());
+  return tracer;
 }
 
-PeriodicHit PeriodicScene::trace(Vec3 origin, Vec3 dir) const {
+PeriodicHit PeriodicTracer::trace(Vec3 origin, Vec3 dir) const {
   constexpr float kInf = std::numeric_limits<float>::infinity();
   PeriodicHit result;
   Vec3 o(wrap01(origin.x), wrap01(origin.y), origin.z);
@@ -75,9 +77,9 @@ PeriodicHit PeriodicScene::trace(Vec3 origin, Vec3 dir) const {
   return result;
 }
 
-bool PeriodicScene::escapes(Vec3 origin, Vec3 dir) const {
+bool PeriodicTracer::escapes(Vec3 origin, Vec3 dir) const {
   const TraceEnd end = trace(origin, dir).end;
   return end == TraceEnd::kExitFront || end == TraceEnd::kExitBack;
 }
 
-}  // namespace loom::bake
+}  // namespace loom

@@ -1,0 +1,753 @@
+#include "renderer/gather.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <numeric>
+#include <optional>
+#include <vector>
+
+#include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+#include "common/bins.h"
+#include "common/periodic_tracer.h"
+#include "common/progress.h"
+#include "common/rng.h"
+#include "formats/pack.h"
+#include "renderer/camera.h"
+#include "renderer/form_factor.h"
+#include "renderer/path_tracer.h"
+#include "renderer/quad_map.h"
+#include "renderer/radiosity_internal.h"
+#include "renderer/ray_offset.h"
+
+namespace loom::render {
+
+namespace {
+
+constexpr int kTileSize = 16;
+// Textured patches (or slabs) a camera ray may cross before it is cut.
+constexpr int kMaxBehind = 32;
+// Surfaces a visibility ray may pass through before it counts as blocked.
+constexpr int kMaxCrossings = 64;
+// Corners are sampled this far inside the leaf (fraction of its side), so that a
+// corner on a hinge does not sit on the neighbouring wall.
+constexpr float kCornerInset = 1e-3f;
+
+struct Counters {
+  uint64_t camera = 0, behind = 0, virtual_queries = 0, gathering = 0, vertex = 0;
+};
+
+// Which levels a texture was shaded at, weighted by sub-pixel.
+struct TextureUse {
+  std::vector<double> level_weight;
+  double virtual_weight = 0;
+  double samples = 0;
+  float finest = std::numeric_limits<float>::infinity();  // footprint, tile units
+};
+
+// Per thread: scratch for the incoming hemispheres, counters, texture use.
+struct Scratch {
+  std::vector<Rgb> incoming;  // 2 B, B the largest bin count of any texture
+  Counters counters;
+  std::vector<TextureUse> use;
+};
+
+// A leaf's gathered incoming light: per corner ((0,0), (1,0), (1,1), (0,1) of
+// the leaf's (u, v) square), the irradiance per incident bin (side-major, one
+// value per side for a plain leaf), W/m^2; and the elements traced stochastically.
+struct LeafGather {
+  std::vector<Rgb> corner;
+  std::vector<uint32_t> list;
+  uint32_t elements = 0;
+  size_t bytes() const { return sizeof(LeafGather) + corner.size() * sizeof(Rgb) + list.size() * sizeof(uint32_t); }
+};
+
+// The affine map of a textured tile: world = origin + x X + y Y + z Z, with Z the
+// quad's unit normal times the tile size (the explicit scene's placement).
+struct TileFrame {
+  Vec3 origin, x, y, z;
+  Vec3 inv_x, inv_y, inv_z;  // rows of the inverse
+  float size = 1;            // tile size, world units
+
+  static TileFrame of(const RadiosityNode& root) {
+    TileFrame f;
+    f.origin = root.corners[0];
+    f.x = root.corners[1] - root.corners[0];
+    f.y = root.corners[3] - root.corners[0];
+    f.size = std::sqrt(length(f.x) * length(f.y));
+    f.z = root.normal * f.size;
+    const Vec3 yz = cross(f.y, f.z), zx = cross(f.z, f.x), xy = cross(f.x, f.y);
+    const float det = dot(f.x, yz);
+    f.inv_x = yz / det;
+    f.inv_y = zx / det;
+    f.inv_z = xy / det;
+    return f;
+  }
+  Vec3 to_tile_point(Vec3 p) const {
+    const Vec3 d = p - origin;
+    return {dot(inv_x, d), dot(inv_y, d), dot(inv_z, d)};
+  }
+  Vec3 to_tile_dir(Vec3 d) const { return {dot(inv_x, d), dot(inv_y, d), dot(inv_z, d)}; }
+  Vec3 to_world_point(Vec3 t) const { return origin + x * t.x + y * t.y + z * t.z; }
+  // Normals map by the cofactor matrix.
+  Vec3 normal_to_world(Vec3 n) const {
+    return normalize(cross(y, z) * n.x + cross(z, x) * n.y + cross(x, y) * n.z);
+  }
+};
+
+}  // namespace
+
+// One texture as the gathering reads it: the solver's tables plus, for virtual
+// ray tracing, the periodic micro-geometry, its materials, shadow maps and F_i.
+struct GatherTexture {
+  const RadiosityTexture* tables = nullptr;
+  std::string name;
+  int levels = 1;  // levels used (from the top)
+  std::optional<PeriodicTracer> micro;
+  ShadowMapView shadows;
+  InterreflectionView interreflection;
+  std::vector<Rgb> reflectance, transmittance;  // per micro-triangle
+  std::vector<Vec3> sphere_dir;                 // per sphere bin, tile frame (bin centres)
+  float bin_solid_angle = 0;
+};
+
+class Gatherer {
+ public:
+  Gatherer(const Scene& scene, const RadiositySolution& solution, const GatherOptions& options)
+      : scene_(scene), sol_(solution), nodes_(solution.nodes_), options_(options) {}
+  ~Gatherer() {
+    for (size_t i = 0; i < nodes_.size(); ++i) delete cache_[i].load();
+  }
+  Gatherer(const Gatherer&) = delete;
+  Gatherer& operator=(const Gatherer&) = delete;
+
+  Status open();
+  size_t max_bins() const { return max_bins_; }
+  size_t texture_count() const { return textures_.size(); }
+  const GatherTexture& texture(size_t i) const { return textures_[i]; }
+
+  // Radiance arriving at the camera along `ray` (unit direction); `spread` is
+  // the sub-pixel's footprint per unit distance.
+  Rgb radiance(Ray ray, float spread, float travelled, int depth, Rng& rng, Scratch& scratch) const;
+
+  uint64_t leaves_built() const { return leaves_built_.load(); }
+  uint64_t cache_bytes() const { return cache_bytes_.load(); }
+  uint64_t list_total() const { return list_total_.load(); }
+  uint64_t list_max() const { return list_max_.load(); }
+  uint64_t elements_total() const { return elements_total_.load(); }
+  double build_seconds() const { return double(build_ns_.load()) * 1e-9; }
+
+ private:
+  const LeafGather& gathered(uint32_t id, Counters& counters) const;
+  LeafGather build_leaf(uint32_t id, Counters& counters) const;
+  // Fraction of light from `to` reaching `from`: 0 at an opaque patch, times the
+  // transparency of every textured patch crossed (finest cell), patches
+  // `skip_a` and `skip_b` ignored.
+  float transmission(Vec3 from, Vec3 to, uint32_t skip_a, uint32_t skip_b, uint64_t& rays) const;
+  // A uniform point on node `e` and its area.
+  Vec3 point_on(const RadiosityNode& e, Rng& rng) const {
+    const Vec2 uv = uniform_uv(e, rng.uniform(), rng.uniform());
+    return bilerp(nodes_[e.root].corners, uv.x, uv.y);
+  }
+  // Bilinear interpolation of a leaf's corner hemispheres at (u, v) of its root.
+  void interpolate(const RadiosityNode& leaf, const LeafGather& g, Vec2 uv, Rgb* out) const;
+  // Adds the gathering list's stochastic estimate at point x (normal n, unit)
+  // into `incoming` by direction bin of `node`'s frame (one value per side for a
+  // plain node). `gate` (optional) may zero a direction (self-shadowing).
+  template <typename Gate>
+  void add_gathering(const RadiosityNode& node, uint32_t skip, const LeafGather& g, Vec3 x, Vec3 n, Rgb* incoming,
+                     Rng& rng, Counters& counters, Gate&& gate) const;
+  // Outgoing radiance of a textured patch at level `level` toward -d, with the
+  // transparency along d returned in `transparency`.
+  Rgb shade_level(const RadiosityNode& node, const GatherTexture& tx, int level, Vec2 uv, Vec3 d,
+                  const Rgb* incoming, float& transparency) const;
+  Rgb shade_textured(uint32_t patch, const Hit& hit, const Ray& ray, float spread, float travelled, int depth,
+                     Rng& rng, Scratch& scratch) const;
+  Rgb shade_virtual(uint32_t patch, const Ray& ray, float t_hit, float spread, float travelled, int depth, Rng& rng,
+                    Scratch& scratch) const;
+  Rgb shade_plain(uint32_t patch, const Hit& hit, const Ray& ray, Rng& rng, Scratch& scratch) const;
+
+  const Scene& scene_;
+  const RadiositySolution& sol_;
+  const std::vector<RadiosityNode>& nodes_;
+  const GatherOptions& options_;
+  std::vector<GatherTexture> textures_;  // per scene texture (tables null where unused)
+  std::vector<uint8_t> lit_;             // per initial patch: any outgoing radiance
+  float floor_irradiance_ = 0;           // the smallest reference irradiance of a leaf
+  size_t max_bins_ = 1;
+  std::unique_ptr<std::atomic<LeafGather*>[]> cache_;
+  mutable std::atomic<uint64_t> leaves_built_{0}, cache_bytes_{0}, list_total_{0}, list_max_{0},
+      elements_total_{0}, build_ns_{0};
+};
+
+Status Gatherer::open() {
+  const auto& list = sol_.textures_->list;
+  textures_.resize(scene_.textures.size());
+  for (size_t i = 0; i < list.size() && i < textures_.size(); ++i) {
+    if (!list[i]) continue;
+    GatherTexture& t = textures_[i];
+    t.tables = &*list[i];
+    t.name = scene_.textures[i].name;
+    t.levels = options_.levels > 0 ? std::min(options_.levels, t.tables->levels) : t.tables->levels;
+    const int bins = t.tables->count;
+    max_bins_ = std::max(max_bins_, size_t(bins));
+    t.bin_solid_angle = float(t.tables->bins.solid_angle());
+    for (int s = 0; s < 2 * bins; ++s) t.sphere_dir.push_back(t.tables->bins.sphere_direction(s));
+    const PackReader& pack = t.tables->pack;
+    const PackHeader& h = pack.header();
+    if (!options_.virtual_ray_tracing || h.triangle_count == 0 || !(h.z_max > h.z_min)) continue;
+    auto vertices = pack.floats(BlobKind::kVertices);
+    if (!vertices) return vertices.status();
+    auto triangles = pack.u32s(BlobKind::kTriangles);
+    if (!triangles) return triangles.status();
+    auto face_materials = pack.u32s(BlobKind::kTriangleMaterials);
+    if (!face_materials) return face_materials.status();
+    auto materials = pack.floats(BlobKind::kMaterials);
+    if (!materials) return materials.status();
+    auto shadows = pack.shadow_maps();
+    if (!shadows) return shadows.status();
+    auto interreflection = pack.interreflection();
+    if (!interreflection) return interreflection.status();
+    std::vector<Vec3> positions;
+    for (size_t k = 0; k + 2 < vertices->size(); k += 3)
+      positions.emplace_back((*vertices)[k], (*vertices)[k + 1], (*vertices)[k + 2]);
+    auto tracer = PeriodicTracer::build(positions, *triangles, h.z_min, h.z_max);
+    if (!tracer) return error("{}: {}", pack.path().string(), tracer.message());
+    t.micro.emplace(std::move(tracer).value());
+    t.shadows = *shadows;
+    t.interreflection = *interreflection;
+    // Index ranges were checked with the checksums (the pack was verified at open).
+    for (uint32_t m : *face_materials) {
+      const float* f = materials->data() + size_t(m) * kPackMaterialFloats;
+      t.reflectance.emplace_back(f[0], f[1], f[2]);
+      t.transmittance.emplace_back(f[3], f[4], f[5]);
+    }
+  }
+  lit_.assign(sol_.patch_count(), 0);
+  for (size_t p = 0; p < sol_.patch_count(); ++p)
+    lit_[p] = (nodes_[p].exitance[0].max_component() > 0 || nodes_[p].exitance[1].max_component() > 0) ? 1 : 0;
+  // A leaf in the dark compares its elements against a hundredth of the scene's
+  // mean irradiance rather than against nearly nothing.
+  double area = 0, sum = 0;
+  for (const RadiosityNode& n : nodes_)
+    if (n.first_child < 0) {
+      area += double(n.area);
+      sum += double(n.area) * double(n.irradiance[0].mean() + n.irradiance[1].mean());
+    }
+  floor_irradiance_ = area > 0 ? float(1e-2 * sum / area) : 0.0f;
+  floor_irradiance_ = std::max(floor_irradiance_, 1e-20f);
+  cache_ = std::make_unique<std::atomic<LeafGather*>[]>(nodes_.size());
+  for (size_t i = 0; i < nodes_.size(); ++i) cache_[i].store(nullptr);
+  return Status();
+}
+
+float Gatherer::transmission(Vec3 from, Vec3 to, uint32_t skip_a, uint32_t skip_b, uint64_t& rays) const {
+  Ray ray;
+  ray.origin = from;
+  ray.dir = to - from;
+  const float len = length(ray.dir);
+  if (!(len > 0)) return 1;
+  ray.tmin = 0;
+  ray.tmax = 1.0f - 1e-4f;
+  const float step = 1e-5f * sol_.scale_ / len;
+  float t = 1;
+  for (int k = 0; k < kMaxCrossings; ++k) {
+    ++rays;
+    const Hit hit = sol_.patch_rays_->intersect(ray);
+    if (!hit.valid()) return t;
+    const uint32_t p = sol_.prim_patch_[hit.prim_id];
+    if (p != skip_a && p != skip_b) {
+      if (nodes_[p].texture < 0) return 0;
+      t *= sol_.transparency_at(p, sol_.hit_uv(hit, ray), ray.dir);
+      if (t < 1e-6f) return 0;
+    }
+    ray.tmin = hit.t + step;
+  }
+  return 0;
+}
+
+const LeafGather& Gatherer::gathered(uint32_t id, Counters& counters) const {
+  LeafGather* have = cache_[id].load(std::memory_order_acquire);
+  if (have) return *have;
+  const auto start = std::chrono::steady_clock::now();
+  auto built = std::make_unique<LeafGather>(build_leaf(id, counters));
+  build_ns_ += uint64_t(std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - start)
+                            .count());
+  LeafGather* expected = nullptr;
+  // Another thread may have built the same leaf meanwhile: the data is a pure
+  // function of (leaf, seed), so either copy is the same; the first one stays.
+  if (cache_[id].compare_exchange_strong(expected, built.get(), std::memory_order_acq_rel)) {
+    ++leaves_built_;
+    cache_bytes_ += built->bytes();
+    list_total_ += built->list.size();
+    elements_total_ += built->elements;
+    uint64_t prev = list_max_.load();
+    while (prev < built->list.size() && !list_max_.compare_exchange_weak(prev, built->list.size())) {
+    }
+    return *built.release();
+  }
+  return *expected;
+}
+
+LeafGather Gatherer::build_leaf(uint32_t id, Counters& counters) const {
+  const RadiosityNode& n = nodes_[id];
+  const RadiosityNode& root = nodes_[n.root];
+  const int bins = n.bins;
+  const size_t per = 2 * size_t(bins);
+  const HemisphereBins* hb = n.texture >= 0 ? &textures_[size_t(n.texture)].tables->bins : nullptr;
+  LeafGather g;
+  g.corner.assign(4 * per, Rgb(0.0f));
+  Rng rng(options_.seed ^ 0x6761746865722121ULL, id);
+
+  // Sample points: the four corners (a hair inside), then random points.
+  const int points = 4 + options_.variance_points;
+  std::vector<Vec3> p(static_cast<size_t>(points)), origin(2 * static_cast<size_t>(points));
+  const float lo = n.size * kCornerInset, hi = n.size * (1 - kCornerInset);
+  const Vec2 corner_uv[4] = {{n.u0 + lo, n.v0 + lo}, {n.u0 + hi, n.v0 + lo}, {n.u0 + hi, n.v0 + hi}, {n.u0 + lo, n.v0 + hi}};
+  for (int k = 0; k < points; ++k) {
+    const Vec2 uv = k < 4 ? corner_uv[k] : uniform_uv(n, rng.uniform(), rng.uniform());
+    p[size_t(k)] = bilerp(root.corners, uv.x, uv.y);
+    origin[2 * size_t(k)] = offset_ray_origin(p[size_t(k)], n.normal, sol_.scale_);
+    origin[2 * size_t(k) + 1] = offset_ray_origin(p[size_t(k)], -n.normal, sol_.scale_);
+  }
+  const float reference = std::max(n.irradiance[0].mean() + n.irradiance[1].mean(), floor_irradiance_);
+  const float threshold = float(options_.eps_gather) * reference;
+  const int rays = std::max(options_.vertex_rays, 1);
+
+  std::vector<uint32_t> stack;
+  for (size_t j = sol_.patch_count(); j-- > 0;)
+    if (j != n.root && lit_[j]) stack.push_back(uint32_t(j));
+  std::vector<std::array<Rgb, 2>> e(static_cast<size_t>(points));
+  while (!stack.empty()) {
+    const uint32_t j = stack.back();
+    stack.pop_back();
+    const RadiosityNode& em = nodes_[j];
+    const Vec3 centre = (em.corners[0] + em.corners[1] + em.corners[2] + em.corners[3]) * 0.25f;
+    float most = 0, least = std::numeric_limits<float>::infinity(), ff_most = 0;
+    for (int k = 0; k < points; ++k) {
+      e[size_t(k)] = {Rgb(0.0f), Rgb(0.0f)};
+      for (int side = 0; side < 2; ++side) {
+        const Vec3 normal = side == 0 ? n.normal : -n.normal;
+        const float ff = point_polygon_form_factor(p[size_t(k)], normal, em.corners);
+        if (!(ff > 0)) continue;
+        const Vec3 away = p[size_t(k)] - centre;
+        const int em_side = dot(away, em.normal) >= 0 ? 0 : 1;
+        const Rgb l = sol_.radiance_toward(j, em_side, normalize(away));
+        if (!(l.max_component() > 0)) continue;
+        float v = 0;
+        for (int r = 0; r < rays; ++r)
+          v += transmission(origin[2 * size_t(k) + size_t(side)], point_on(em, rng), n.root, em.root, counters.vertex);
+        e[size_t(k)][size_t(side)] = l * (kPi * ff * v / float(rays));
+        ff_most = std::max(ff_most, ff);
+      }
+      const float total = e[size_t(k)][0].mean() + e[size_t(k)][1].mean();
+      most = std::max(most, total);
+      least = std::min(least, total);
+    }
+    ++g.elements;
+    if (!(most > 0)) continue;
+    // Big contributors, and for a directional receiver elements wider than a
+    // few of its bins, are replaced by their children.
+    const bool wide = hb && ff_most > 4.0f / float(bins) && most > 0.1f * threshold;
+    if (em.first_child >= 0 && g.elements < uint32_t(kMaxGatherElements) && (most > threshold || wide)) {
+      for (int c = 3; c >= 0; --c) stack.push_back(uint32_t(em.first_child + c));
+      continue;
+    }
+    if (most - least > threshold) {
+      g.list.push_back(j);
+      continue;
+    }
+    for (int k = 0; k < 4; ++k)
+      for (int side = 0; side < 2; ++side) {
+        const Rgb& value = e[size_t(k)][size_t(side)];
+        if (value.is_black()) continue;
+        size_t slot = size_t(side);
+        if (hb) {
+          Vec3 local = to_local(n, normalize(centre - p[size_t(k)]));
+          local.z = side == 0 ? std::fabs(local.z) : -std::fabs(local.z);
+          slot = size_t(side) * size_t(bins) + size_t(hb->bin_of(local));
+        }
+        g.corner[size_t(k) * per + slot] += value;
+      }
+  }
+  return g;
+}
+
+void Gatherer::interpolate(const RadiosityNode& leaf, const LeafGather& g, Vec2 uv, Rgb* out) const {
+  const size_t per = 2 * size_t(leaf.bins);
+  const float s = std::clamp((uv.x - leaf.u0) / leaf.size, 0.0f, 1.0f);
+  const float t = std::clamp((uv.y - leaf.v0) / leaf.size, 0.0f, 1.0f);
+  const float w[4] = {(1 - s) * (1 - t), s * (1 - t), s * t, (1 - s) * t};
+  for (size_t b = 0; b < per; ++b)
+    out[b] = g.corner[b] * w[0] + g.corner[per + b] * w[1] + g.corner[2 * per + b] * w[2] + g.corner[3 * per + b] * w[3];
+}
+
+template <typename Gate>
+void Gatherer::add_gathering(const RadiosityNode& node, uint32_t skip, const LeafGather& g, Vec3 x, Vec3 n,
+                             Rgb* incoming, Rng& rng, Counters& counters, Gate&& gate) const {
+  const int rays = std::max(options_.gather_rays, 1);
+  const HemisphereBins* hb = node.texture >= 0 ? &textures_[size_t(node.texture)].tables->bins : nullptr;
+  for (uint32_t j : g.list) {
+    const RadiosityNode& em = nodes_[j];
+    for (int r = 0; r < rays; ++r) {
+      const Vec3 y = point_on(em, rng);
+      const Vec3 w = y - x;
+      const float d2 = dot(w, w);
+      if (!(d2 > 0)) continue;
+      const Vec3 wd = w / std::sqrt(d2);
+      const float cos_r = dot(n, wd);
+      const float cos_e = dot(em.normal, wd);  // < 0: x sees the emitter's front
+      if (cos_r == 0 || cos_e == 0) continue;
+      const int side = cos_r > 0 ? 0 : 1;
+      if (!gate(wd)) continue;
+      const Rgb l = sol_.radiance_toward(j, cos_e < 0 ? 0 : 1, -wd);
+      if (!(l.max_component() > 0)) continue;
+      const Vec3 from = offset_ray_origin(x, side == 0 ? n : -n, sol_.scale_);
+      const float v = transmission(from, y, skip, em.root, counters.gathering);
+      if (!(v > 0)) continue;
+      const Rgb value = l * (std::fabs(cos_r * cos_e) * em.area * v / (d2 * float(rays)));
+      size_t slot = size_t(side);
+      if (hb) {
+        Side s;
+        const int bin = hb->bin_of(to_local(node, wd), &s);
+        slot = size_t(s) * size_t(node.bins) + size_t(bin);
+      }
+      incoming[slot] += value;
+    }
+  }
+}
+
+Rgb Gatherer::shade_level(const RadiosityNode& node, const GatherTexture& tx, int level, Vec2 uv, Vec3 d,
+                          const Rgb* incoming, float& transparency) const {
+  const RadiosityTexture& t = *tx.tables;
+  const size_t b = size_t(t.count);
+  Side view_side;
+  const int out = t.bins.bin_of(to_local(node, -d), &view_side);
+  const auto sv = size_t(view_side), so = 1 - sv;
+  const size_t cell = t.cell(level, uv.x, uv.y);
+  const float* brdf = t.brdf[sv][size_t(level)] + cell * b * b * 3;
+  const float* btdf = t.btdf[so][size_t(level)] + cell * b * b * 3;
+  Rgb l(0.0f);
+  const Rgb* in_same = incoming + sv * b;
+  const Rgb* in_other = incoming + so * b;
+  for (size_t i = 0; i < b; ++i) {
+    const float* f = brdf + (i * b + size_t(out)) * 3;
+    const float* g = btdf + (i * b + size_t(out)) * 3;
+    l += Rgb(f[0], f[1], f[2]) * in_same[i] + Rgb(g[0], g[1], g[2]) * in_other[i];
+  }
+  Side behind;
+  const int bin = t.bins.bin_of(to_local(node, d), &behind);
+  transparency = t.transparency[size_t(behind)][size_t(level)][cell * b + size_t(bin)];
+  return l;
+}
+
+Rgb Gatherer::shade_textured(uint32_t patch, const Hit& hit, const Ray& ray, float spread, float travelled, int depth,
+                             Rng& rng, Scratch& scratch) const {
+  const RadiosityNode& root = nodes_[patch];
+  const GatherTexture& tx = textures_[size_t(root.texture)];
+  TextureUse& use = scratch.use[size_t(root.texture)];
+  const Vec2 uv = sol_.hit_uv(hit, ray);
+  const float distance = travelled + hit.t;
+  const float cosine = std::max(std::fabs(dot(root.normal, ray.dir)), 0.02f);
+  const float tile_size = std::sqrt(length(root.corners[1] - root.corners[0]) * length(root.corners[3] - root.corners[0]));
+  const float footprint = std::max(distance * spread / std::sqrt(cosine) / tile_size, 1e-12f);
+  const float lambda = std::log2(1.0f / footprint);
+  const int bottom = tx.levels - 1;
+  use.samples += 1;
+  use.finest = std::min(use.finest, footprint);
+
+  // Below the pyramid: virtual ray tracing, entered stochastically across the
+  // transition [bottom, bottom + 1) so that its mean blends into the bottom level.
+  if (tx.micro && lambda > float(bottom)) {
+    const float w = std::min(lambda - float(bottom), 1.0f);
+    if (w >= 1.0f || rng.uniform() < w) {
+      use.virtual_weight += 1;
+      return shade_virtual(patch, ray, hit.t, spread, travelled, depth, rng, scratch);
+    }
+  }
+  int l0 = std::clamp(int(std::floor(lambda)), 0, bottom);
+  float f = std::clamp(lambda - float(l0), 0.0f, 1.0f);
+  if (l0 == bottom) f = 0;
+
+  const uint32_t leaf_id = sol_.leaf_at(patch, uv.x, uv.y);
+  const RadiosityNode& leaf = nodes_[leaf_id];
+  const LeafGather& g = gathered(leaf_id, scratch.counters);
+  Rgb* incoming = scratch.incoming.data();
+  interpolate(leaf, g, uv, incoming);
+  const Vec3 x = ray.origin + ray.dir * hit.t;
+  add_gathering(leaf, patch, g, x, leaf.normal, incoming, rng, scratch.counters, [](Vec3) { return true; });
+
+  float t0 = 0, t1 = 0;
+  Rgb l = shade_level(leaf, tx, l0, uv, ray.dir, incoming, t0) * (1 - f);
+  use.level_weight[size_t(l0)] += double(1 - f);
+  if (f > 0) {
+    l += shade_level(leaf, tx, l0 + 1, uv, ray.dir, incoming, t1) * f;
+    use.level_weight[size_t(l0 + 1)] += double(f);
+  }
+  const float transparency = t0 * (1 - f) + t1 * f;
+  if (transparency > 1e-4f && depth + 1 < kMaxBehind) {
+    Ray behind = ray;
+    behind.tmin = hit.t + 1e-5f * sol_.scale_;
+    behind.tmax = std::numeric_limits<float>::infinity();
+    ++scratch.counters.behind;
+    l += radiance(behind, spread, travelled, depth + 1, rng, scratch) * transparency;
+  }
+  return l;
+}
+
+Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float t_hit, float spread, float travelled, int depth,
+                            Rng& rng, Scratch& scratch) const {
+  const RadiosityNode& root = nodes_[patch];
+  const GatherTexture& tx = textures_[size_t(root.texture)];
+  const PeriodicTracer& micro = *tx.micro;
+  const TileFrame frame = TileFrame::of(root);
+  const Vec3 o = frame.to_tile_point(ray.origin);
+  const Vec3 d_tile = frame.to_tile_dir(ray.dir);
+  const float scale = length(d_tile);  // tile units per world unit along the ray
+  if (!(scale > 0) || d_tile.z == 0) return Rgb(0.0f);
+  const Vec3 d = d_tile / scale;
+  // Enter the slab where the ray reaches its top (from the front) or bottom
+  // (from the back), or where it starts if it starts inside.
+  const float entry_z = d.z < 0 ? micro.z_max() : micro.z_min();
+  const float t_entry = std::max((entry_z - o.z) / d_tile.z, std::max(ray.tmin, 0.0f));
+  (void)t_hit;
+  const Vec3 start = o + d_tile * t_entry;
+  const PeriodicHit h = micro.trace(start, d);
+  scratch.counters.virtual_queries += h.queries;
+  const float t_world = t_entry + h.distance / scale;
+  if (h.end == TraceEnd::kHit) {
+    const Vec3 unwrapped = start + d * h.distance;
+    const Vec3 x = frame.to_world_point(unwrapped);
+    // The tile (of this quad) the hit lies over, and (u, v) there.
+    uint32_t over = patch;
+    float u = unwrapped.x - std::floor(unwrapped.x), v = unwrapped.y - std::floor(unwrapped.y);
+    const int step_u = int(std::floor(unwrapped.x)), step_v = int(std::floor(unwrapped.y));
+    if (step_u != 0 || step_v != 0) {
+      const auto& nb = sol_.neighbours_;
+      int32_t q = int32_t(patch);
+      if (std::abs(step_u) == 1 && q >= 0 && size_t(q) < nb.size()) q = nb[size_t(q)][step_u < 0 ? 0 : 1];
+      if (std::abs(step_u) > 1) q = -1;
+      if (std::abs(step_v) == 1 && q >= 0 && size_t(q) < nb.size()) q = nb[size_t(q)][step_v < 0 ? 2 : 3];
+      if (std::abs(step_v) > 1) q = -1;
+      if (q >= 0) {
+        over = uint32_t(q);
+      } else {
+        u = std::clamp(unwrapped.x, 0.0f, 1.0f);
+        v = std::clamp(unwrapped.y, 0.0f, 1.0f);
+      }
+    }
+    const uint32_t leaf_id = sol_.leaf_at(over, u, v);
+    const RadiosityNode& leaf = nodes_[leaf_id];
+    const LeafGather& g = gathered(leaf_id, scratch.counters);
+    Rgb* incoming = scratch.incoming.data();
+    interpolate(leaf, g, {u, v}, incoming);
+    // The micro-surface's side facing the viewer, in the tile's orthonormal frame.
+    const Vec3 n_world = frame.normal_to_world(h.normal);
+    const bool front_seen = dot(n_world, ray.dir) < 0;
+    const Vec3 facing = front_seen ? n_world : -n_world;
+    const uint32_t tri = h.triangle;
+    const bool shadows = options_.self_shadow && tx.shadows.patch_count() > tri;
+    const HemisphereBins& hb = tx.tables->bins;
+    add_gathering(leaf, over, g, x, facing, incoming, rng, scratch.counters, [&](Vec3 wd) {
+      return !shadows || tx.shadows.unoccluded(tri, hb.sphere_bin_of(to_local(leaf, wd)));
+    });
+    const Vec3 facing_local = to_local(leaf, facing);
+    const Rgb rho = tx.reflectance[tri] * kInvPi, tau = tx.transmittance[tri] * kInvPi;
+    const bool fi = options_.interreflection && front_seen && tx.interreflection.patch_count() > tri;
+    const int sphere = 2 * tx.tables->count;
+    const float omega = tx.bin_solid_angle;
+    Rgb l(0.0f);
+    for (int s = 0; s < sphere; ++s) {
+      const Rgb& e = incoming[size_t(s)];
+      if (e.is_black()) continue;
+      if (shadows && !tx.shadows.unoccluded(tri, s)) continue;
+      // Mean radiance in the bin: its cosine-weighted irradiance over its projected solid angle.
+      const Rgb radiance = e / tx.tables->proj[size_t(s % tx.tables->count)];
+      const float c = dot(facing_local, tx.sphere_dir[size_t(s)]);
+      if (c > 0)
+        l += radiance * rho * (c * omega);
+      else if (!tau.is_black())
+        l += radiance * tau * (-c * omega);
+      if (fi) {
+        const Rgb f(tx.interreflection(tri, s, 0), tx.interreflection(tri, s, 1), tx.interreflection(tri, s, 2));
+        l += radiance * f * omega;
+      }
+    }
+    return l;
+  }
+  const bool through = (d.z < 0 && h.end == TraceEnd::kExitBack) || (d.z > 0 && h.end == TraceEnd::kExitFront);
+  if (!through || depth + 1 >= kMaxBehind) return Rgb(0.0f);
+  Ray behind = ray;
+  behind.tmin = t_world + 1e-5f * sol_.scale_;
+  behind.tmax = std::numeric_limits<float>::infinity();
+  ++scratch.counters.behind;
+  return radiance(behind, spread, travelled, depth + 1, rng, scratch);
+}
+
+Rgb Gatherer::shade_plain(uint32_t patch, const Hit& hit, const Ray& ray, Rng& rng, Scratch& scratch) const {
+  const Vec2 uv = sol_.hit_uv(hit, ray);
+  const uint32_t leaf_id = sol_.leaf_at(patch, uv.x, uv.y);
+  const RadiosityNode& leaf = nodes_[leaf_id];
+  const LeafGather& g = gathered(leaf_id, scratch.counters);
+  Rgb incoming[2];
+  interpolate(leaf, g, uv, incoming);
+  const Vec3 x = ray.origin + ray.dir * hit.t;
+  add_gathering(leaf, patch, g, x, leaf.normal, incoming, rng, scratch.counters, [](Vec3) { return true; });
+  const int side = dot(leaf.normal, ray.dir) < 0 ? 0 : 1;
+  Rgb l = (leaf.albedo * incoming[side] + leaf.transmittance * incoming[1 - side]) * kInvPi;
+  if (side == 0) l += nodes_[patch].emitted_exitance * kInvPi;
+  return l;
+}
+
+Rgb Gatherer::radiance(Ray ray, float spread, float travelled, int depth, Rng& rng, Scratch& scratch) const {
+  const Hit hit = sol_.patch_rays_->intersect(ray);
+  if (!hit.valid()) return Rgb(0.0f);
+  const uint32_t patch = sol_.prim_patch_[hit.prim_id];
+  if (nodes_[patch].texture >= 0) return shade_textured(patch, hit, ray, spread, travelled, depth, rng, scratch);
+  return shade_plain(patch, hit, ray, rng, scratch);
+}
+
+Result<Image> render_gather(const Scene& scene, const RadiositySolution& solution, const GatherOptions& options,
+                            Stats& stats) {
+  const int width = options.width > 0 ? options.width : scene.camera.width;
+  const int height = options.height > 0 ? options.height : scene.camera.height;
+  if (width < 1 || height < 1 || width > kMaxImageSide || height > kMaxImageSide)
+    return error("image size {}x{} is out of range; expected 1..{} per side", width, height, kMaxImageSide);
+  if (options.spp < 1 || options.spp > kMaxSpp)
+    return error("--spp {} is out of range; expected 1..{}", options.spp, kMaxSpp);
+  if (!(options.eps_gather > 0) || !(options.eps_gather <= 1e6))
+    return error("--eps-gather {} is out of range; expected a positive number up to 1e6", options.eps_gather);
+  if (options.gather_rays < 1 || options.gather_rays > kMaxGatherRays)
+    return error("--gather-rays {} is out of range; expected 1..{}", options.gather_rays, kMaxGatherRays);
+  if (options.vertex_rays < 1 || options.vertex_rays > kMaxVertexRays)
+    return error("vertex rays {} out of range; expected 1..{}", options.vertex_rays, kMaxVertexRays);
+  if (options.variance_points < 0 || options.variance_points > kMaxVariancePoints)
+    return error("variance points {} out of range; expected 0..{}", options.variance_points, kMaxVariancePoints);
+  if (options.levels < 0 || options.levels > kPackMaxLevels)
+    return error("--levels {} is out of range; expected 0 (all) ..{}", options.levels, kPackMaxLevels);
+  if (options.threads < 0 || options.threads > kMaxThreads)
+    return error("--threads {} is out of range; expected 0 (all cores) ..{}", options.threads, kMaxThreads);
+
+  const Timer setup;
+  Gatherer gatherer(scene, solution, options);
+  LOOM_RETURN_IF_ERROR(gatherer.open());
+  stats.set("time/gather/setup_s", setup.seconds());
+
+  const PinholeCamera camera(scene.camera, width, height);
+  // A sub-pixel's footprint per unit distance: the pixel's angle (at the image
+  // centre) over the square root of the sub-pixels per pixel.
+  const float pixel_angle = 2.0f * std::tan(0.5f * scene.camera.fov_y_deg * kPi / 180.0f) / float(height);
+  const float spread = pixel_angle / std::sqrt(float(options.spp));
+  const int grid = std::max(1, int(std::lround(std::sqrt(double(options.spp)))));
+  const bool square = grid * grid == options.spp;
+
+  Image image(width, height);
+  const int tiles_x = (width + kTileSize - 1) / kTileSize, tiles_y = (height + kTileSize - 1) / kTileSize;
+  const int tile_count = tiles_x * tiles_y;
+  Progress progress("gathering", uint64_t(tile_count), options.progress && Progress::stderr_is_terminal());
+  tbb::enumerable_thread_specific<Scratch> scratch_of([&] {
+    Scratch s;
+    s.incoming.assign(2 * gatherer.max_bins(), Rgb(0.0f));
+    s.use.resize(gatherer.texture_count());
+    for (size_t t = 0; t < gatherer.texture_count(); ++t)
+      s.use[t].level_weight.assign(size_t(std::max(gatherer.texture(t).levels, 1)), 0.0);
+    return s;
+  });
+  const Timer timer;
+  tbb::task_arena arena(options.threads > 0 ? options.threads : tbb::task_arena::automatic);
+  arena.execute([&] {
+    tbb::parallel_for(tbb::blocked_range<int>(0, tile_count), [&](const tbb::blocked_range<int>& range) {
+      enable_flush_denormals();
+      Scratch& scratch = scratch_of.local();
+      for (int tile = range.begin(); tile != range.end(); ++tile) {
+        const int x0 = (tile % tiles_x) * kTileSize, y0 = (tile / tiles_x) * kTileSize;
+        const int x1 = std::min(x0 + kTileSize, width), y1 = std::min(y0 + kTileSize, height);
+        for (int y = y0; y < y1; ++y)
+          for (int x = x0; x < x1; ++x) {
+            Rng rng(options.seed, uint64_t(y) * uint64_t(width) + uint64_t(x));
+            Rgb sum(0.0f);
+            for (int s = 0; s < options.spp; ++s) {
+              // Stratified on a grid when spp is a square, independent otherwise.
+              float jx = rng.uniform(), jy = rng.uniform();
+              if (square) {
+                jx = (float(s % grid) + jx) / float(grid);
+                jy = (float(s / grid) + jy) / float(grid);
+              }
+              const Ray ray = camera.ray(float(x) + std::min(jx, 0x1.fffffep-1f), float(y) + std::min(jy, 0x1.fffffep-1f));
+              ++scratch.counters.camera;
+              const Rgb value = gatherer.radiance(ray, spread, 0.0f, 0, rng, scratch);
+              if (is_finite(value)) sum += Rgb(std::max(value.r, 0.0f), std::max(value.g, 0.0f), std::max(value.b, 0.0f));
+            }
+            image.at(x, y) = sum / float(options.spp);
+          }
+        progress.advance();
+      }
+    });
+  });
+  progress.finish();
+  const double seconds = timer.seconds();
+
+  Counters total;
+  std::vector<TextureUse> use(gatherer.texture_count());
+  for (size_t t = 0; t < use.size(); ++t) use[t].level_weight.assign(size_t(std::max(gatherer.texture(t).levels, 1)), 0.0);
+  for (const Scratch& s : scratch_of) {
+    total.camera += s.counters.camera;
+    total.behind += s.counters.behind;
+    total.virtual_queries += s.counters.virtual_queries;
+    total.gathering += s.counters.gathering;
+    total.vertex += s.counters.vertex;
+    for (size_t t = 0; t < use.size(); ++t) {
+      for (size_t l = 0; l < use[t].level_weight.size(); ++l) use[t].level_weight[l] += s.use[t].level_weight[l];
+      use[t].virtual_weight += s.use[t].virtual_weight;
+      use[t].samples += s.use[t].samples;
+      use[t].finest = std::min(use[t].finest, s.use[t].finest);
+    }
+  }
+  const uint64_t rays = total.camera + total.behind + total.virtual_queries + total.gathering + total.vertex;
+  stats.set("time/gather/render_s", seconds);
+  stats.set("time/gather/leaf_build_thread_s", gatherer.build_seconds());
+  stats.set("rays/gather/camera", total.camera);
+  stats.set("rays/gather/behind", total.behind);
+  stats.set("rays/gather/virtual_queries", total.virtual_queries);
+  stats.set("rays/gather/gathering", total.gathering);
+  stats.set("rays/gather/vertex", total.vertex);
+  stats.set("rays/total", rays);
+  stats.set("rays_per_second", seconds > 0 ? double(rays) / seconds : 0.0);
+  stats.set("samples/per_pixel", options.spp);
+  stats.set("image/width", width);
+  stats.set("image/height", height);
+  const uint64_t built = gatherer.leaves_built();
+  stats.set("gather/leaves_built", built);
+  stats.set("gather/list_elements/mean", built ? double(gatherer.list_total()) / double(built) : 0.0);
+  stats.set("gather/list_elements/max", gatherer.list_max());
+  stats.set("gather/elements/mean", built ? double(gatherer.elements_total()) / double(built) : 0.0);
+  stats.set("memory/gather/cache_bytes", gatherer.cache_bytes());
+  for (size_t t = 0; t < use.size(); ++t) {
+    const GatherTexture& tx = gatherer.texture(t);
+    if (!tx.tables || use[t].samples == 0) continue;
+    const std::string key = "gather/textures/" + tx.name + "/";
+    int needed = 0;
+    for (size_t l = 0; l < use[t].level_weight.size(); ++l) {
+      stats.set(key + "level_weight/" + std::to_string(l), use[t].level_weight[l] / use[t].samples);
+      if (use[t].level_weight[l] > 0) needed = int(l) + 1;
+    }
+    stats.set(key + "virtual_weight", use[t].virtual_weight / use[t].samples);
+    stats.set(key + "finest_footprint_tiles", double(use[t].finest));
+    // The levels a bake for this view needs: down to the cell the finest
+    // footprint matches, at most the pack's (virtual ray tracing below).
+    const int finest_level = int(std::ceil(std::log2(1.0 / std::max(double(use[t].finest), 1e-12))));
+    stats.set(key + "levels_used", needed);
+    stats.set(key + "levels_needed", std::clamp(finest_level + 1, 1, tx.tables->levels));
+    stats.set(key + "virtual_ray_tracing", tx.micro.has_value());
+  }
+  return image;
+}
+
+}  // namespace loom::render

@@ -1,0 +1,74 @@
+// What the radiosity solver and the final gathering share but nobody else
+// needs: the packs as the solver reads them (raw table pointers, checked once at
+// open) and small helpers on the solution's nodes.
+#pragma once
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <optional>
+#include <vector>
+
+#include "common/bins.h"
+#include "formats/pack.h"
+#include "renderer/radiosity.h"
+
+namespace loom::render {
+
+// One scene texture as the solver reads it: the mapped pack and raw pointers to
+// its per-level tables (checked once, at open).
+struct RadiosityTexture {
+  RadiosityTexture(PackReader p, int n) : pack(std::move(p)), bins(n) {}
+  PackReader pack;
+  HemisphereBins bins;
+  int levels = 0;
+  int count = 0;                                   // bins per hemisphere
+  std::array<std::vector<const float*>, 2> brdf;   // [incident side][level]
+  std::array<std::vector<const float*>, 2> btdf;
+  std::array<std::vector<const float*>, 2> transparency;
+  std::vector<float> proj;                         // projected solid angle per bin
+  uint64_t table_bytes = 0;                        // BRDF + BTDF + transparency bytes of every level
+
+  // Cell of level `level` holding (u, v) of the tile.
+  size_t cell(int level, float u, float v) const {
+    const int cells = 1 << level;
+    const int cu = std::clamp(int(u * float(cells)), 0, cells - 1);
+    const int cv = std::clamp(int(v * float(cells)), 0, cells - 1);
+    return size_t(cv) * size_t(cells) + size_t(cu);
+  }
+  // Fraction of light arriving from `toward_light_local` (tile frame; its z sign
+  // picks the side) that crosses the finest cell at (u, v) untouched.
+  float transparency_at(float u, float v, Vec3 toward_light_local) const {
+    Side side;
+    const int bin = bins.bin_of(toward_light_local, &side);
+    const int level = levels - 1;
+    return transparency[size_t(side)][size_t(level)][cell(level, u, v) * size_t(count) + size_t(bin)];
+  }
+};
+
+struct RadiosityTextures {
+  std::vector<std::optional<RadiosityTexture>> list;  // per scene texture; empty where unused
+  uint64_t mapped_bytes = 0;
+  uint64_t table_bytes = 0;
+};
+
+using RadiosityNode = RadiositySolution::Node;
+
+// A uniform point (by area) of node `n` in its root's (u, v), from two uniforms.
+inline Vec2 uniform_uv(const RadiosityNode& n, float r1, float r2) {
+  const float u = n.u0 + r1 * n.size;
+  if (!n.triangle) return {u, n.v0 + r2 * n.size};
+  const float a = 1 - n.v0, b = 1 - (n.v0 + n.size);
+  const float w = std::sqrt(b * b + r2 * (a * a - b * b));
+  return {u, std::clamp(1 - w, n.v0, n.v0 + n.size)};
+}
+
+
+// A direction in a node's tile frame (x along the tangent, z along the normal).
+inline Vec3 to_local(const RadiosityNode& n, Vec3 d) {
+  const Vec3 bitangent = cross(n.normal, n.tangent);
+  return {dot(d, n.tangent), dot(d, bitangent), dot(d, n.normal)};
+}
+
+
+}  // namespace loom::render
