@@ -158,12 +158,13 @@ class Gatherer {
   }
   // Bilinear interpolation of a leaf's corner hemispheres at (u, v) of its root.
   void interpolate(const RadiosityNode& leaf, const LeafGather& g, Vec2 uv, Rgb* out) const;
-  // Adds the gathering list's stochastic estimate at point x (normal n, unit)
-  // into `incoming` by direction bin of `node`'s frame (one value per side for a
-  // plain node). `gate` (optional) may zero a direction (self-shadowing).
+  // Adds the gathering list's stochastic estimate of the irradiance at point x
+  // (unit normal n) into `incoming`: by direction bin of `node`'s frame when
+  // `bins` is given (side-major), else one value per side of n. `gate` may
+  // zero a direction (self-shadowing).
   template <typename Gate>
-  void add_gathering(const RadiosityNode& node, uint32_t skip, const LeafGather& g, Vec3 x, Vec3 n, Rgb* incoming,
-                     Rng& rng, Counters& counters, Gate&& gate) const;
+  void add_gathering(const RadiosityNode& node, const HemisphereBins* bins, uint32_t skip, const LeafGather& g, Vec3 x,
+                     Vec3 n, Rgb* incoming, Rng& rng, Counters& counters, Gate&& gate) const;
   // Outgoing radiance of a textured patch at level `level` toward -d, with the
   // transparency along d returned in `transparency`.
   Rgb shade_level(const RadiosityNode& node, const GatherTexture& tx, int level, Vec2 uv, Vec3 d,
@@ -390,36 +391,36 @@ void Gatherer::interpolate(const RadiosityNode& leaf, const LeafGather& g, Vec2 
 }
 
 template <typename Gate>
-void Gatherer::add_gathering(const RadiosityNode& node, uint32_t skip, const LeafGather& g, Vec3 x, Vec3 n,
-                             Rgb* incoming, Rng& rng, Counters& counters, Gate&& gate) const {
+void Gatherer::add_gathering(const RadiosityNode& node, const HemisphereBins* hb, uint32_t skip, const LeafGather& g,
+                             Vec3 x, Vec3 n, Rgb* incoming, Rng& rng, Counters& counters, Gate&& gate) const {
   const int rays = std::max(options_.gather_rays, 1);
-  const HemisphereBins* hb = node.texture >= 0 ? &textures_[size_t(node.texture)].tables->bins : nullptr;
   for (uint32_t j : g.list) {
     const RadiosityNode& em = nodes_[j];
-    for (int r = 0; r < rays; ++r) {
-      const Vec3 y = point_on(em, rng);
-      const Vec3 w = y - x;
-      const float d2 = dot(w, w);
-      if (!(d2 > 0)) continue;
-      const Vec3 wd = w / std::sqrt(d2);
-      const float cos_r = dot(n, wd);
-      const float cos_e = dot(em.normal, wd);  // < 0: x sees the emitter's front
-      if (cos_r == 0 || cos_e == 0) continue;
-      const int side = cos_r > 0 ? 0 : 1;
-      if (!gate(wd)) continue;
-      const Rgb l = sol_.radiance_toward(j, cos_e < 0 ? 0 : 1, -wd);
-      if (!(l.max_component() > 0)) continue;
-      const Vec3 from = offset_ray_origin(x, side == 0 ? n : -n, sol_.scale_);
-      const float v = transmission(from, y, skip, em.root, counters.gathering);
-      if (!(v > 0)) continue;
-      const Rgb value = l * (std::fabs(cos_r * cos_e) * em.area * v / (d2 * float(rays)));
-      size_t slot = size_t(side);
-      if (hb) {
-        Side s;
-        const int bin = hb->bin_of(to_local(node, wd), &s);
-        slot = size_t(s) * size_t(node.bins) + size_t(bin);
+    const Vec3 centre = (em.corners[0] + em.corners[1] + em.corners[2] + em.corners[3]) * 0.25f;
+    const Vec3 away = x - centre;
+    const Rgb l = sol_.radiance_toward(j, dot(away, em.normal) >= 0 ? 0 : 1, normalize(away));
+    if (!(l.max_component() > 0)) continue;
+    for (int side = 0; side < 2; ++side) {
+      // The unoccluded part exactly (the form factor to the element, bounded
+      // however near it is), its visibility by rays to random points of it.
+      const Vec3 normal = side == 0 ? n : -n;
+      const float ff = point_polygon_form_factor(x, normal, em.corners);
+      if (!(ff > 0)) continue;
+      const Vec3 from = offset_ray_origin(x, normal, sol_.scale_);
+      for (int r = 0; r < rays; ++r) {
+        const Vec3 y = point_on(em, rng);
+        const Vec3 wd = normalize(y - x);
+        if (!(dot(normal, wd) > 0) || !gate(wd)) continue;
+        const float v = transmission(from, y, skip, em.root, counters.gathering);
+        if (!(v > 0)) continue;
+        size_t slot = size_t(side);
+        if (hb) {
+          Vec3 local = to_local(node, wd);
+          local.z = side == 0 ? std::fabs(local.z) : -std::fabs(local.z);
+          slot = size_t(side) * size_t(node.bins) + size_t(hb->bin_of(local));
+        }
+        incoming[slot] += l * (kPi * ff * v / float(rays));
       }
-      incoming[slot] += value;
     }
   }
 }
@@ -482,7 +483,8 @@ Rgb Gatherer::shade_textured(uint32_t patch, const Hit& hit, const Ray& ray, flo
   Rgb* incoming = scratch.incoming.data();
   interpolate(leaf, g, uv, incoming);
   const Vec3 x = ray.origin + ray.dir * hit.t;
-  add_gathering(leaf, patch, g, x, leaf.normal, incoming, rng, scratch.counters, [](Vec3) { return true; });
+  add_gathering(leaf, &tx.tables->bins, patch, g, x, leaf.normal, incoming, rng, scratch.counters,
+                [](Vec3) { return true; });
 
   float t0 = 0, t1 = 0;
   Rgb l = shade_level(leaf, tx, l0, uv, ray.dir, incoming, t0) * (1 - f);
@@ -555,7 +557,9 @@ Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float t_hit, float s
     const uint32_t tri = h.triangle;
     const bool shadows = options_.self_shadow && tx.shadows.patch_count() > tri;
     const HemisphereBins& hb = tx.tables->bins;
-    add_gathering(leaf, over, g, x, facing, incoming, rng, scratch.counters, [&](Vec3 wd) {
+    // The gathering list at the micro-surface itself: facing side [0], far side [1].
+    Rgb listed[2];
+    add_gathering(leaf, nullptr, over, g, x, facing, listed, rng, scratch.counters, [&](Vec3 wd) {
       return !shadows || tx.shadows.unoccluded(tri, hb.sphere_bin_of(to_local(leaf, wd)));
     });
     const Vec3 facing_local = to_local(leaf, facing);
@@ -563,7 +567,7 @@ Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float t_hit, float s
     const bool fi = options_.interreflection && front_seen && tx.interreflection.patch_count() > tri;
     const int sphere = 2 * tx.tables->count;
     const float omega = tx.bin_solid_angle;
-    Rgb l(0.0f);
+    Rgb l = rho * listed[0] + tau * listed[1];
     for (int s = 0; s < sphere; ++s) {
       const Rgb& e = incoming[size_t(s)];
       if (e.is_black()) continue;
@@ -599,7 +603,7 @@ Rgb Gatherer::shade_plain(uint32_t patch, const Hit& hit, const Ray& ray, Rng& r
   Rgb incoming[2];
   interpolate(leaf, g, uv, incoming);
   const Vec3 x = ray.origin + ray.dir * hit.t;
-  add_gathering(leaf, patch, g, x, leaf.normal, incoming, rng, scratch.counters, [](Vec3) { return true; });
+  add_gathering(leaf, nullptr, patch, g, x, leaf.normal, incoming, rng, scratch.counters, [](Vec3) { return true; });
   const int side = dot(leaf.normal, ray.dir) < 0 ? 0 : 1;
   Rgb l = (leaf.albedo * incoming[side] + leaf.transmittance * incoming[1 - side]) * kInvPi;
   if (side == 0) l += nodes_[patch].emitted_exitance * kInvPi;

@@ -103,7 +103,7 @@ class RenderCli : public ::testing::Test {
   // (must stay absent) and with an existing one (must stay byte for byte). Checks
   // exit status, one stderr line naming the pack and containing `problem`.
   void expect_refused(const fs::path& pack, const std::string& problem,
-                      const std::vector<std::string>& methods = {"path", "radiosity"}) {
+                      const std::vector<std::string>& methods = {"path", "radiosity", "gather"}) {
     const fs::path scene = write_scene(pack);
     const fs::path exr = folder_ / "OUT.exr";
     for (const std::string& method : methods) {
