@@ -744,11 +744,12 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
     }
     stats.set(key + "virtual_weight", use[t].virtual_weight / use[t].samples);
     stats.set(key + "finest_footprint_tiles", double(use[t].finest));
-    // The levels a bake for this view needs: down to the cell the finest
-    // footprint matches, at most the pack's (virtual ray tracing below).
+    // The levels a bake for this view needs: those it read, where virtual ray
+    // tracing takes over below (a pack has at least one level); without
+    // micro-geometry, down to the cell the finest footprint matches.
     const int finest_level = int(std::ceil(std::log2(1.0 / std::max(double(use[t].finest), 1e-12))));
     stats.set(key + "levels_used", needed);
-    stats.set(key + "levels_needed", std::clamp(finest_level + 1, 1, tx.tables->levels));
+    stats.set(key + "levels_needed", tx.micro ? std::max(needed, 1) : std::clamp(finest_level + 1, 1, kPackMaxLevels));
     stats.set(key + "virtual_ray_tracing", tx.micro.has_value());
   }
   return image;
