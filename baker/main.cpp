@@ -4,8 +4,11 @@
 #include <string>
 #include <vector>
 
+#include <fstream>
+
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 
 #include "baker/bake.h"
 #include "common/stats.h"
@@ -24,6 +27,32 @@ bool parse_rgb(const std::vector<float>& v, std::optional<loom::Rgb>& out) {
   if (v.size() != 3) return false;
   out = loom::Rgb(v[0], v[1], v[2]);
   return true;
+}
+
+// The pyramid height a scene's view needs for texture `name`, from the stats of
+// a gathering render of that scene (loom-render --stats): its
+// gather/textures/NAME/levels_needed.
+loom::Result<int> levels_for_scene(const std::string& plan, const std::string& name) {
+  std::ifstream in(plan);
+  if (!in) return loom::error("{}: cannot read the render's stats", plan);
+  const nlohmann::json j = nlohmann::json::parse(in, nullptr, false);
+  if (j.is_discarded() || !j.is_object()) return loom::error("{}: not a JSON object", plan);
+  const auto textures = j.find("gather");
+  if (textures == j.end() || !textures->contains("textures"))
+    return loom::error("{}: no gather/textures record; write it with loom-render SCENE --method gather --stats {}", plan,
+                       plan);
+  const auto& all = (*textures)["textures"];
+  if (!all.contains(name)) {
+    std::string known;
+    for (const auto& [key, value] : all.items()) known += (known.empty() ? "" : ", ") + key;
+    return loom::error("{}: the view shaded no texture named '{}' (it shaded: {})", plan, name,
+                       known.empty() ? "none" : known);
+  }
+  const auto& needed = all[name]["levels_needed"];
+  if (!needed.is_number_integer() || needed.get<int>() < 1 || needed.get<int>() > loom::bake::kMaxBakeLevels)
+    return loom::error("{}: gather/textures/{}/levels_needed is not a level count in 1..{}", plan, name,
+                       loom::bake::kMaxBakeLevels);
+  return needed.get<int>();
 }
 
 }  // namespace
@@ -61,6 +90,12 @@ int main(int argc, char** argv) {
   app.add_flag("--no-remesh", [&opt](int64_t) { opt.prepare.remesh = false; },
                "Keep the sample's own triangles as micro-patches");
   app.add_option("--stats", stats_path, "Write rays, rays per second, time per table, memory, errors as JSON");
+  std::string for_scene, texture_name;
+  app.add_option("--for-scene", for_scene,
+                 "Bake only the pyramid levels a scene's view needs: STATS is loom-render's --stats record of a "
+                 "gathering render of the scene (e.g. at --spp 1); takes gather/textures/NAME/levels_needed as --levels")
+      ->type_name("STATS");
+  app.add_option("--texture", texture_name, "With --for-scene: the scene's name for this sample's texture");
   bool quiet = false;
   app.add_flag("-q,--quiet", quiet, "No progress bars");
   try {
@@ -69,6 +104,14 @@ int main(int argc, char** argv) {
     return app.exit(e);
   }
   opt.progress = !quiet;
+  if (!for_scene.empty()) {
+    if (texture_name.empty()) return fail("--for-scene needs --texture NAME (the scene's name for this texture)");
+    auto levels = levels_for_scene(for_scene, texture_name);
+    if (!levels) return fail(levels.message());
+    opt.levels = *levels;
+  } else if (!texture_name.empty()) {
+    return fail("--texture is only meaningful with --for-scene");
+  }
   if (!parse_rgb(reflectance, opt.reflectance_override) || !parse_rgb(transmittance, opt.transmittance_override))
     return fail("--reflectance and --transmittance take three numbers");
   if (z_range.size() == 2) {

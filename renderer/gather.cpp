@@ -115,6 +115,7 @@ struct GatherTexture {
   InterreflectionView interreflection;
   std::vector<Rgb> reflectance, transmittance;  // per micro-triangle
   std::vector<Vec3> sphere_dir;                 // per sphere bin, tile frame (bin centres)
+  std::vector<float> bin_weight;                // per sphere bin: solid angle / projected solid angle
   float bin_solid_angle = 0;
 };
 
@@ -200,7 +201,12 @@ Status Gatherer::open() {
     const int bins = t.tables->count;
     max_bins_ = std::max(max_bins_, size_t(bins));
     t.bin_solid_angle = float(t.tables->bins.solid_angle());
-    for (int s = 0; s < 2 * bins; ++s) t.sphere_dir.push_back(t.tables->bins.sphere_direction(s));
+    for (int s = 0; s < 2 * bins; ++s) {
+      t.sphere_dir.push_back(t.tables->bins.sphere_direction(s));
+      // A bin's cosine-weighted irradiance over its projected solid angle is its
+      // mean radiance; times its solid angle, the irradiance on a plane facing it.
+      t.bin_weight.push_back(t.bin_solid_angle / t.tables->proj[size_t(s % bins)]);
+    }
     const PackReader& pack = t.tables->pack;
     const PackHeader& h = pack.header();
     if (!options_.virtual_ray_tracing || h.triangle_count == 0 || !(h.z_max > h.z_min)) continue;
@@ -565,25 +571,25 @@ Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float t_hit, float s
     const Vec3 facing_local = to_local(leaf, facing);
     const Rgb rho = tx.reflectance[tri] * kInvPi, tau = tx.transmittance[tri] * kInvPi;
     const bool fi = options_.interreflection && front_seen && tx.interreflection.patch_count() > tri;
-    const int sphere = 2 * tx.tables->count;
-    const float omega = tx.bin_solid_angle;
-    Rgb l = rho * listed[0] + tau * listed[1];
-    for (int s = 0; s < sphere; ++s) {
-      const Rgb& e = incoming[size_t(s)];
+    const auto sphere = size_t(2 * tx.tables->count);
+    const uint64_t* bits = shadows ? tx.shadows.words().data() + size_t(tri) * tx.shadows.words_per_patch() : nullptr;
+    const float* f = fi ? tx.interreflection.data().data() + size_t(tri) * sphere * 3 : nullptr;
+    // Sums over the incoming bins of mean radiance times solid angle, by the
+    // micro-surface's cosine on its facing side and on its far side, and by F_i.
+    Rgb lit(0.0f), behind(0.0f), inter(0.0f);
+    for (size_t s = 0; s < sphere; ++s) {
+      const Rgb& e = incoming[s];
       if (e.is_black()) continue;
-      if (shadows && !tx.shadows.unoccluded(tri, s)) continue;
-      // Mean radiance in the bin: its cosine-weighted irradiance over its projected solid angle.
-      const Rgb radiance = e / tx.tables->proj[size_t(s % tx.tables->count)];
-      const float c = dot(facing_local, tx.sphere_dir[size_t(s)]);
+      if (bits && !((bits[s / 64] >> (s % 64)) & 1u)) continue;
+      const Rgb weighted = e * tx.bin_weight[s];
+      const float c = dot(facing_local, tx.sphere_dir[s]);
       if (c > 0)
-        l += radiance * rho * (c * omega);
-      else if (!tau.is_black())
-        l += radiance * tau * (-c * omega);
-      if (fi) {
-        const Rgb f(tx.interreflection(tri, s, 0), tx.interreflection(tri, s, 1), tx.interreflection(tri, s, 2));
-        l += radiance * f * omega;
-      }
+        lit += weighted * c;
+      else
+        behind += weighted * -c;
+      if (f) inter += weighted * Rgb(f[3 * s], f[3 * s + 1], f[3 * s + 2]);
     }
+    const Rgb l = rho * (listed[0] + lit) + tau * (listed[1] + behind) + inter;
     return l;
   }
   const bool through = (d.z < 0 && h.end == TraceEnd::kExitBack) || (d.z > 0 && h.end == TraceEnd::kExitFront);
