@@ -126,6 +126,9 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   InterreflectionOptions fi;
   fi.bins_per_axis = options.bins_per_axis;
   fi.form_factor_rays = options.form_factor_rays;
+  // Every inter-reflection a path of at most `bounces` interactions can make
+  // after its first (direct) one, like the tables' paths.
+  fi.bounces = std::max(options.bounces - 1, 1);
   fi.seed = options.seed;
   auto fi_progress = make_progress(options, "interreflection", sample.mesh.triangle_count());
   fi.progress = fi_progress.get();
@@ -153,6 +156,7 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
         {"bins_per_axis", options.bins_per_axis},
         {"samples", options.samples},
         {"bounces", options.bounces},
+        {"interreflection_bounces", std::max(options.bounces - 1, 1)},
         {"seed", options.seed},
         {"shadow_rays_per_bin", options.shadow_rays_per_bin},
         {"form_factor_rays", options.form_factor_rays},

@@ -56,6 +56,8 @@ Status check_options(const InterreflectionOptions& options) {
   if (options.visibility_rays < 1 || options.visibility_rays > kMaxVisibilityRays)
     return error("inter-reflection: visibility_rays {} is outside [1, {}]", options.visibility_rays,
                  kMaxVisibilityRays);
+  if (options.bounces < 1 || options.bounces > kMaxInterreflectionBounces)
+    return error("inter-reflection: bounces {} is outside [1, {}]", options.bounces, kMaxInterreflectionBounces);
   return Status::ok();
 }
 
@@ -104,7 +106,8 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
 
   // Step 1 output. irradiance[j][k] = V_j |n_j . w_k|, signed: > 0 when the front
   // side is lit, < 0 the back. irradiance_var: its estimate's variance.
-  std::vector<std::vector<Tally>> tallies(patch_count);
+  // tallies[2 i + side]: what side `side` of patch i sees (back only when bouncing more than once).
+  std::vector<std::vector<Tally>> tallies(2 * patch_count);
   std::vector<float> irradiance(patch_count * bin_count, 0.0f);
   std::vector<float> irradiance_var(patch_count * bin_count, 0.0f);
   std::vector<uint64_t> patch_rays(patch_count, 0);
@@ -123,28 +126,35 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
 
       Rng ff_rng(options.seed ^ kFormFactorSalt, i);
       const Frame frame = Frame::from_normal(patch.normal);
-      keys.clear();
-      for (int r = 0; r < ff_rays; ++r) {
-        const Vec3 origin = patch.point(ff_rng) + patch.normal * eps;
-        const float u1 = ff_rng.uniform(), u2 = ff_rng.uniform();
-        const Vec3 dir = normalize(frame.to_world(sample_cosine_hemisphere(u1, u2)));
-        const PeriodicHit hit = scene.trace(origin, dir);
-        rays += hit.queries;
-        if (hit.end != TraceEnd::kHit) continue;  // escaped (or lost): nothing comes back along it
-        // The side hit is the one facing the ray's origin; from the mesh's own normal,
-        // so the convention cannot drift from the one that defines "front".
-        const uint32_t side = dot(patches[hit.triangle].normal, dir) < 0 ? 0u : 1u;
-        keys.push_back(2 * hit.triangle + side);
+      // The front's rays first (the stream of a one-bounce bake), then the back's.
+      const bool back = options.bounces > 1 || !patch.transmittance.is_black();
+      for (int side = 0; side < (back ? 2 : 1); ++side) {
+        const float sign = side == 0 ? 1.0f : -1.0f;
+        keys.clear();
+        for (int r = 0; r < ff_rays; ++r) {
+          const Vec3 origin = patch.point(ff_rng) + patch.normal * (sign * eps);
+          const float u1 = ff_rng.uniform(), u2 = ff_rng.uniform();
+          Vec3 local = sample_cosine_hemisphere(u1, u2);
+          local.z *= sign;
+          const Vec3 dir = normalize(frame.to_world(local));
+          const PeriodicHit hit = scene.trace(origin, dir);
+          rays += hit.queries;
+          if (hit.end != TraceEnd::kHit) continue;  // escaped (or lost): nothing comes back along it
+          // The side hit is the one facing the ray's origin; from the mesh's own normal,
+          // so the convention cannot drift from the one that defines "front".
+          const uint32_t hit_side = dot(patches[hit.triangle].normal, dir) < 0 ? 0u : 1u;
+          keys.push_back(2 * hit.triangle + hit_side);
+        }
+        std::sort(keys.begin(), keys.end());
+        std::vector<Tally>& list = tallies[2 * i + size_t(side)];
+        for (size_t a = 0; a < keys.size();) {
+          size_t b = a;
+          while (b < keys.size() && keys[b] == keys[a]) ++b;
+          list.push_back({keys[a], static_cast<uint32_t>(b - a)});
+          a = b;
+        }
+        list.shrink_to_fit();
       }
-      std::sort(keys.begin(), keys.end());
-      std::vector<Tally>& list = tallies[i];
-      for (size_t a = 0; a < keys.size();) {
-        size_t b = a;
-        while (b < keys.size() && keys[b] == keys[a]) ++b;
-        list.push_back({keys[a], static_cast<uint32_t>(b - a)});
-        a = b;
-      }
-      list.shrink_to_fit();
 
       Rng vis_rng(options.seed ^ kVisibilitySalt, i);
       for (size_t k = 0; k < bin_count; ++k) {
@@ -178,7 +188,7 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
     std::vector<double> sum, sum_sq, vis_var;
     for (size_t i = range.begin(); i != range.end(); ++i) {
       const Patch& patch = patches[i];
-      const std::vector<Tally>& list = tallies[i];
+      const std::vector<Tally>& list = tallies[2 * i];
       if (patch.degenerate || list.empty()) continue;
       sum.assign(bin_count * 3, 0.0);
       sum_sq.assign(bin_count * 3, 0.0);
@@ -220,6 +230,65 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
       }
     }
   });
+
+  // Transmission and further bounces (options.bounces > 1, or translucent
+  // patches): micro-radiosity iterated on the same tallies. B[2 j + side] is
+  // the radiosity leaving that side of j (per bin and channel); the light a
+  // side gathers is H = sum over its tallies of count / rays * B of the side
+  // hit; a side's next radiosity is rho H(that side) + tau H(the other side).
+  // F_i is the radiance the front leaves from every inter-reflection counted
+  // (the first one's value and error from step 2 where nothing transmits).
+  bool translucent = false;
+  for (const Patch& p : patches) translucent |= !p.transmittance.is_black();
+  if (options.bounces > 1 || translucent) {
+    const size_t row = bin_count * 3;
+    std::vector<float> b(2 * patch_count * row, 0.0f), next(2 * patch_count * row, 0.0f);
+    std::vector<float> total(patch_count * row, 0.0f);
+    for (size_t j = 0; j < patch_count; ++j)
+      for (size_t k = 0; k < bin_count; ++k) {
+        const float e = irradiance[j * bin_count + k];
+        if (e == 0) continue;
+        const size_t lit = e > 0 ? 0 : 1;
+        for (int c = 0; c < 3; ++c) {
+          b[(2 * j + lit) * row + k * 3 + size_t(c)] = patches[j].reflectance[c] * std::fabs(e);
+          b[(2 * j + 1 - lit) * row + k * 3 + size_t(c)] = patches[j].transmittance[c] * std::fabs(e);
+        }
+      }
+    const float inv = float(inv_rays);
+    for (int bounce = 0; bounce < std::max(options.bounces, 1); ++bounce) {
+      tbb::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
+        std::vector<float> gathered(2 * row);
+        for (size_t i = range.begin(); i != range.end(); ++i) {
+          std::fill(gathered.begin(), gathered.end(), 0.0f);
+          for (size_t side = 0; side < 2; ++side)
+            for (const Tally& t : tallies[2 * i + side]) {
+              const float w = float(t.count) * inv;
+              const float* src = b.data() + size_t(t.key) * row;
+              float* dst = gathered.data() + side * row;
+              for (size_t a = 0; a < row; ++a) dst[a] += w * src[a];
+            }
+          const Patch& p = patches[i];
+          for (size_t a = 0; a < row; ++a) {
+            const int c = int(a % 3);
+            const float rho = p.reflectance[c], tau = p.transmittance[c];
+            const float front = rho * gathered[a] + tau * gathered[row + a];
+            next[(2 * i) * row + a] = front;
+            next[(2 * i + 1) * row + a] = rho * gathered[row + a] + tau * gathered[a];
+            total[i * row + a] += front;
+          }
+        }
+      });
+      b.swap(next);
+    }
+    for (size_t i = 0; i < patch_count; ++i)
+      for (size_t a = 0; a < row; ++a) {
+        const float first = result.values[i * row + a];
+        const float all = total[i * row + a] * float(kInvPi);
+        // The first bounce's error, scaled with the value it grew into.
+        if (first > 0) result.std_error[i * row + a] *= all / first;
+        result.values[i * row + a] = all;
+      }
+  }
 
   result.rays = std::accumulate(patch_rays.begin(), patch_rays.end(), uint64_t(0));
   double error_sum = 0;

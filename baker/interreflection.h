@@ -43,11 +43,18 @@ namespace loom::bake {
 // Most rays per patch (per bin for visibility) an option may ask for.
 inline constexpr int kMaxFormFactorRays = 1 << 20;
 inline constexpr int kMaxVisibilityRays = 1 << 16;
+inline constexpr int kMaxInterreflectionBounces = 1000;
 
 struct InterreflectionOptions {
   int bins_per_axis = 8;
   int form_factor_rays = 256;  // cosine-weighted rays per micro-patch, from its front side
   int visibility_rays = 4;     // rays per patch and bin for direct visibility
+  // Inter-reflections counted in F_i: 1 is the paper's one bounce (the
+  // definition above); more iterate the micro-radiosity on the same form
+  // factors, and translucent samples also get the light that their back sides
+  // gather and transmit to the front (which needs form-factor rays from the
+  // back sides as well: twice the rays).
+  int bounces = 1;
   uint64_t seed = 1;           // deterministic per patch: the same values on any thread count
   Progress* progress = nullptr;  // advanced once per micro-patch
 };

@@ -488,8 +488,10 @@ TEST(Interreflection, VGrooveMatchesAnalyticGeometryMonteCarlo) {
 // (thin, transmissive), its front up or down. Light from above lights B's top;
 // A sees only B's underside, which leaves tau_B E_B: F_A = rho_A/pi tau_B w_z.
 // Light from below lights A's underside (B is in A's shadow); B's underside sees
-// A's top, which leaves tau_A E_A: F_B(front down) = rho_B/pi tau_A |w_z|.
-// Every form-factor ray hits the other sheet or escapes, so there is no noise.
+// A's top, which leaves tau_A E_A: F_B(front down) = rho_B/pi tau_A |w_z|, and
+// with its front up B transmits what its underside gathers to its front:
+// F_B(front up) = tau_B/pi tau_A |w_z|. Every form-factor ray hits the other
+// sheet or escapes, so there is no noise.
 class InterreflectionThinSheets : public testing::TestWithParam<bool> {};
 
 TEST_P(InterreflectionThinSheets, TransmitTheLightOfTheLitSide) {
@@ -521,10 +523,52 @@ TEST_P(InterreflectionThinSheets, TransmitTheLightOfTheLitSide) {
       for (int c = 0; c < 3; ++c) {
         float expected = 0;
         if (is_a && wz > 0) expected = rho_a[c] * kInvPi * tau_b[c] * wz;
-        if (!is_a && b_faces_down && wz < 0) expected = rho_b[c] * kInvPi * tau_a[c] * -wz;
+        if (!is_a && wz < 0) expected = (b_faces_down ? rho_b[c] : tau_b[c]) * kInvPi * tau_a[c] * -wz;
         EXPECT_NEAR(value(*f, p, k, c, sphere_bins), expected, 1e-6f * std::max(1.0f, expected))
             << "patch " << p << " bin " << k << " channel " << c;
         EXPECT_NEAR(std_error(*f, p, k, c, sphere_bins), 0.0f, 1e-6f);
+      }
+    }
+  }
+}
+
+// More bounces: two parallel opaque sheets facing each other (A up at z = 0, B
+// down at z = 0.5), every form-factor ray of a facing side hits the other.
+// Light from above cannot reach either facing side (A is under B), so use the
+// sheets translucent only in B: light from above lights B's top, B's underside
+// leaves tau_B E; then the light bounces between the facing sides: A's front
+// gets rho_A/pi tau_B w_z (rho_A rho_B)^m at inter-reflection 2m + 1, so the sum
+// runs over m <= (bounces - 1) / 2 (and 2 bounces give what 1 gives).
+TEST(ShadowInterreflection, MoreBouncesSumTheGeometricSeries) {
+  const Rgb rho_a(0.6f, 0.5f, 0.4f), rho_b(0.3f, 0.35f, 0.25f), tau_b(0.5f, 0.25f, 0.1f);
+  Sample sample;
+  sample.mesh.materials.push_back(MeshMaterial{"a", rho_a, Rgb(0.0f), Rgb(0.0f)});
+  sample.mesh.materials.push_back(MeshMaterial{"b", rho_b, tau_b, Rgb(0.0f)});
+  add_sheet(sample.mesh, 1, 0.0f, {0, 0, 1}, 0);
+  add_sheet(sample.mesh, 1, 0.5f, {0, 0, -1.0f}, 1);
+  sample.z_min = -0.01f;
+  sample.z_max = 0.51f;
+  auto scene = PeriodicScene::build(sample);
+  ASSERT_TRUE(scene) << scene.message();
+  const HemisphereBins bins(kBins);
+  const int sphere_bins = bins.sphere_count();
+  for (int bounces : {1, 2, 5}) {
+    InterreflectionOptions options;
+    options.bins_per_axis = kBins;
+    options.form_factor_rays = 64;
+    options.visibility_rays = 4;
+    options.bounces = bounces;
+    auto f = bake_interreflection(*scene, options);
+    ASSERT_TRUE(f) << f.message();
+    for (int k = 0; k < sphere_bins; ++k) {
+      const float wz = bins.sphere_direction(k).z;
+      if (wz <= 0) continue;
+      for (int c = 0; c < 3; ++c) {
+        double series = 0, term = 1;
+        for (int m = 0; m <= (bounces - 1) / 2; ++m, term *= double(rho_a[c] * rho_b[c])) series += term;
+        const double expected = double(rho_a[c] * kInvPi * tau_b[c] * wz) * series;
+        EXPECT_NEAR(value(*f, 0, k, c, sphere_bins), expected, 1e-5 * std::max(1.0, expected))
+            << bounces << " bounces, bin " << k << " channel " << c;
       }
     }
   }
