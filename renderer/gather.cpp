@@ -59,14 +59,28 @@ struct Scratch {
   std::vector<TextureUse> use;
 };
 
-// A leaf's gathered incoming light: per corner ((0,0), (1,0), (1,1), (0,1) of
-// the leaf's (u, v) square), the irradiance per incident bin (side-major, one
-// value per side for a plain leaf), W/m^2; and the elements traced stochastically.
+// Gathering cells split a leaf by a quadtree on a grid of 2^kMaxCellDepth
+// finest cells a side; a cell is interpolated bilinearly between its corners.
+constexpr int kMaxCellDepth = 3;
+struct GatherCell {
+  int i = 0, j = 0, size = 0;         // grid position and side, in finest cells
+  int32_t first_child = -1;           // four consecutive cells, (u, v) order
+  std::array<size_t, 4> point{};      // its corners (0,0) (1,0) (1,1) (0,1), indices into values
+};
+
+// A leaf's gathered incoming light: at the corners of its gathering cells, the
+// irradiance per incident bin (side-major, one value per side for a plain
+// leaf), W/m^2; and the elements traced stochastically (its gathering list).
 struct LeafGather {
-  std::vector<Rgb> corner;
+  size_t per = 2;                 // values per point
+  std::vector<GatherCell> cells;  // cells[0] is the whole leaf
+  std::vector<Rgb> values;        // per point, `per` values
   std::vector<uint32_t> list;
   uint32_t elements = 0;
-  size_t bytes() const { return sizeof(LeafGather) + corner.size() * sizeof(Rgb) + list.size() * sizeof(uint32_t); }
+  size_t bytes() const {
+    return sizeof(LeafGather) + cells.size() * sizeof(GatherCell) + values.size() * sizeof(Rgb) +
+           list.size() * sizeof(uint32_t);
+  }
 };
 
 // The affine map of a textured tile: world = origin + x X + y Y + z Z, with Z the
@@ -143,11 +157,18 @@ class Gatherer {
   uint64_t list_total() const { return list_total_.load(); }
   uint64_t list_max() const { return list_max_.load(); }
   uint64_t elements_total() const { return elements_total_.load(); }
+  uint64_t cells_total() const { return cells_total_.load(); }
   double build_seconds() const { return double(build_ns_.load()) * 1e-9; }
 
  private:
   const LeafGather& gathered(uint32_t id, Counters& counters) const;
   LeafGather build_leaf(uint32_t id, Counters& counters) const;
+  // Irradiance on either side of leaf `n` at p (ray origins off either side)
+  // from element j, with its visibility; raises ff_most to the largest form factor.
+  void element_irradiance(const RadiosityNode& n, uint32_t j, Vec3 p, const Vec3 origin[2], Rng& rng,
+                          Counters& counters, std::array<Rgb, 2>& e, float& ff_most) const;
+  // Adds e into `out` (per bin of n's frame toward j's centre, or per side).
+  void deposit(const RadiosityNode& n, uint32_t j, Vec3 p, const std::array<Rgb, 2>& e, Rgb* out) const;
   // Fraction of light from `to` reaching `from`: 0 at an opaque patch, times the
   // transparency of every textured patch crossed (finest cell), patches
   // `skip_a` and `skip_b` ignored.
@@ -186,7 +207,7 @@ class Gatherer {
   size_t max_bins_ = 1;
   std::unique_ptr<std::atomic<LeafGather*>[]> cache_;
   mutable std::atomic<uint64_t> leaves_built_{0}, cache_bytes_{0}, list_total_{0}, list_max_{0},
-      elements_total_{0}, build_ns_{0};
+      elements_total_{0}, build_ns_{0}, cells_total_{0};
 };
 
 Status Gatherer::open() {
@@ -293,6 +314,7 @@ const LeafGather& Gatherer::gathered(uint32_t id, Counters& counters) const {
   if (cache_[id].compare_exchange_strong(expected, built.get(), std::memory_order_acq_rel)) {
     ++leaves_built_;
     cache_bytes_ += built->bytes();
+    cells_total_ += built->cells.size();
     list_total_ += built->list.size();
     elements_total_ += built->elements;
     uint64_t prev = list_max_.load();
@@ -303,31 +325,87 @@ const LeafGather& Gatherer::gathered(uint32_t id, Counters& counters) const {
   return *expected;
 }
 
+void Gatherer::element_irradiance(const RadiosityNode& n, uint32_t j, Vec3 p, const Vec3 origin[2], Rng& rng,
+                                  Counters& counters, std::array<Rgb, 2>& e, float& ff_most) const {
+  const RadiosityNode& em = nodes_[j];
+  const Vec3 centre = (em.corners[0] + em.corners[1] + em.corners[2] + em.corners[3]) * 0.25f;
+  const int rays = std::max(options_.vertex_rays, 1);
+  e = {Rgb(0.0f), Rgb(0.0f)};
+  for (int side = 0; side < 2; ++side) {
+    const Vec3 normal = side == 0 ? n.normal : -n.normal;
+    const float ff = point_polygon_form_factor(p, normal, em.corners);
+    if (!(ff > 0)) continue;
+    const Vec3 away = p - centre;
+    const Rgb l = sol_.radiance_toward(j, dot(away, em.normal) >= 0 ? 0 : 1, normalize(away));
+    if (!(l.max_component() > 0)) continue;
+    float v = 0;
+    for (int r = 0; r < rays; ++r)
+      v += transmission(origin[side], point_on(em, rng), n.root, em.root, counters.vertex);
+    e[size_t(side)] = l * (kPi * ff * v / float(rays));
+    ff_most = std::max(ff_most, ff);
+  }
+}
+
+void Gatherer::deposit(const RadiosityNode& n, uint32_t j, Vec3 p, const std::array<Rgb, 2>& e, Rgb* out) const {
+  const RadiosityNode& em = nodes_[j];
+  const Vec3 centre = (em.corners[0] + em.corners[1] + em.corners[2] + em.corners[3]) * 0.25f;
+  const HemisphereBins* hb = n.texture >= 0 ? &textures_[size_t(n.texture)].tables->bins : nullptr;
+  for (int side = 0; side < 2; ++side) {
+    const Rgb& value = e[size_t(side)];
+    if (value.is_black()) continue;
+    size_t slot = size_t(side);
+    if (hb) {
+      Vec3 local = to_local(n, normalize(centre - p));
+      local.z = side == 0 ? std::fabs(local.z) : -std::fabs(local.z);
+      slot = size_t(side) * size_t(n.bins) + size_t(hb->bin_of(local));
+    }
+    out[slot] += value;
+  }
+}
+
 LeafGather Gatherer::build_leaf(uint32_t id, Counters& counters) const {
   const RadiosityNode& n = nodes_[id];
   const RadiosityNode& root = nodes_[n.root];
-  const int bins = n.bins;
-  const size_t per = 2 * size_t(bins);
-  const HemisphereBins* hb = n.texture >= 0 ? &textures_[size_t(n.texture)].tables->bins : nullptr;
+  const size_t per = 2 * size_t(n.bins);
   LeafGather g;
-  g.corner.assign(4 * per, Rgb(0.0f));
+  g.per = per;
   Rng rng(options_.seed ^ 0x6761746865722121ULL, id);
 
-  // Sample points: the four corners (a hair inside), then random points.
+  // (u, v) of the leaf at grid point (i, j) of its finest cells, a hair inside
+  // its sides; the point there and ray origins off either side.
+  const int grid = 1 << kMaxCellDepth;
+  const float lo = kCornerInset, hi = 1 - kCornerInset;
+  auto grid_uv = [&](int i, int j) {
+    const float a = std::clamp(float(i) / float(grid), lo, hi), b = std::clamp(float(j) / float(grid), lo, hi);
+    return Vec2{n.u0 + a * n.size, n.v0 + b * n.size};
+  };
+  auto place = [&](Vec2 uv, Vec3& p, Vec3 origin[2]) {
+    p = bilerp(root.corners, uv.x, uv.y);
+    origin[0] = offset_ray_origin(p, n.normal, sol_.scale_);
+    origin[1] = offset_ray_origin(p, -n.normal, sol_.scale_);
+  };
+
+  // Elements: sample points are the four corners, then random points.
   const int points = 4 + options_.variance_points;
-  std::vector<Vec3> p(static_cast<size_t>(points)), origin(2 * static_cast<size_t>(points));
-  const float lo = n.size * kCornerInset, hi = n.size * (1 - kCornerInset);
-  const Vec2 corner_uv[4] = {{n.u0 + lo, n.v0 + lo}, {n.u0 + hi, n.v0 + lo}, {n.u0 + hi, n.v0 + hi}, {n.u0 + lo, n.v0 + hi}};
+  std::vector<Vec3> p(static_cast<size_t>(points));
+  std::vector<std::array<Vec3, 2>> origin(static_cast<size_t>(points));
+  const int corner_grid[4][2] = {{0, 0}, {grid, 0}, {grid, grid}, {0, grid}};
   for (int k = 0; k < points; ++k) {
-    const Vec2 uv = k < 4 ? corner_uv[k] : uniform_uv(n, rng.uniform(), rng.uniform());
-    p[size_t(k)] = bilerp(root.corners, uv.x, uv.y);
-    origin[2 * size_t(k)] = offset_ray_origin(p[size_t(k)], n.normal, sol_.scale_);
-    origin[2 * size_t(k) + 1] = offset_ray_origin(p[size_t(k)], -n.normal, sol_.scale_);
+    const Vec2 uv = k < 4 ? grid_uv(corner_grid[k][0], corner_grid[k][1]) : uniform_uv(n, rng.uniform(), rng.uniform());
+    place(uv, p[size_t(k)], origin[size_t(k)].data());
   }
   const float reference = std::max(n.irradiance[0].mean() + n.irradiance[1].mean(), floor_irradiance_);
   const float threshold = float(options_.eps_gather) * reference;
-  const int rays = std::max(options_.vertex_rays, 1);
+  const bool directional = n.texture >= 0;
 
+  // Corner values (per bin) of the grid points evaluated so far, by grid index.
+  const size_t grid_points = size_t(grid + 1) * size_t(grid + 1);
+  std::vector<int32_t> point_of(grid_points, -1);
+  auto grid_index = [&](int i, int j) { return size_t(j) * size_t(grid + 1) + size_t(i); };
+  g.values.assign(4 * per, Rgb(0.0f));
+  for (int k = 0; k < 4; ++k) point_of[grid_index(corner_grid[k][0], corner_grid[k][1])] = k;
+
+  std::vector<uint32_t> stored;  // elements interpolated from the corners
   std::vector<uint32_t> stack;
   for (size_t j = sol_.patch_count(); j-- > 0;)
     if (j != n.root && lit_[j]) stack.push_back(uint32_t(j));
@@ -335,25 +413,9 @@ LeafGather Gatherer::build_leaf(uint32_t id, Counters& counters) const {
   while (!stack.empty()) {
     const uint32_t j = stack.back();
     stack.pop_back();
-    const RadiosityNode& em = nodes_[j];
-    const Vec3 centre = (em.corners[0] + em.corners[1] + em.corners[2] + em.corners[3]) * 0.25f;
     float most = 0, least = std::numeric_limits<float>::infinity(), ff_most = 0;
     for (int k = 0; k < points; ++k) {
-      e[size_t(k)] = {Rgb(0.0f), Rgb(0.0f)};
-      for (int side = 0; side < 2; ++side) {
-        const Vec3 normal = side == 0 ? n.normal : -n.normal;
-        const float ff = point_polygon_form_factor(p[size_t(k)], normal, em.corners);
-        if (!(ff > 0)) continue;
-        const Vec3 away = p[size_t(k)] - centre;
-        const int em_side = dot(away, em.normal) >= 0 ? 0 : 1;
-        const Rgb l = sol_.radiance_toward(j, em_side, normalize(away));
-        if (!(l.max_component() > 0)) continue;
-        float v = 0;
-        for (int r = 0; r < rays; ++r)
-          v += transmission(origin[2 * size_t(k) + size_t(side)], point_on(em, rng), n.root, em.root, counters.vertex);
-        e[size_t(k)][size_t(side)] = l * (kPi * ff * v / float(rays));
-        ff_most = std::max(ff_most, ff);
-      }
+      element_irradiance(n, j, p[size_t(k)], origin[size_t(k)].data(), rng, counters, e[size_t(k)], ff_most);
       const float total = e[size_t(k)][0].mean() + e[size_t(k)][1].mean();
       most = std::max(most, total);
       least = std::min(least, total);
@@ -362,7 +424,8 @@ LeafGather Gatherer::build_leaf(uint32_t id, Counters& counters) const {
     if (!(most > 0)) continue;
     // Big contributors, and for a directional receiver elements wider than a
     // few of its bins, are replaced by their children.
-    const bool wide = hb && ff_most > 4.0f / float(bins) && most > 0.1f * threshold;
+    const RadiosityNode& em = nodes_[j];
+    const bool wide = directional && ff_most > 4.0f / float(n.bins) && most > 0.1f * threshold;
     if (em.first_child >= 0 && g.elements < uint32_t(kMaxGatherElements) && (most > threshold || wide)) {
       for (int c = 3; c >= 0; --c) stack.push_back(uint32_t(em.first_child + c));
       continue;
@@ -371,29 +434,73 @@ LeafGather Gatherer::build_leaf(uint32_t id, Counters& counters) const {
       g.list.push_back(j);
       continue;
     }
-    for (int k = 0; k < 4; ++k)
-      for (int side = 0; side < 2; ++side) {
-        const Rgb& value = e[size_t(k)][size_t(side)];
-        if (value.is_black()) continue;
-        size_t slot = size_t(side);
-        if (hb) {
-          Vec3 local = to_local(n, normalize(centre - p[size_t(k)]));
-          local.z = side == 0 ? std::fabs(local.z) : -std::fabs(local.z);
-          slot = size_t(side) * size_t(bins) + size_t(hb->bin_of(local));
-        }
-        g.corner[size_t(k) * per + slot] += value;
-      }
+    stored.push_back(j);
+    for (int k = 0; k < 4; ++k) deposit(n, j, p[size_t(k)], e[size_t(k)], &g.values[size_t(k) * per]);
+  }
+
+  // Gathering cells: a cell whose stored light at its centre departs from the
+  // mean of its corners by more than the threshold (an occluder's shadow, a
+  // wall's edge crossing the leaf) is split in four, down to kMaxCellDepth.
+  auto evaluate = [&](int i, int j) -> size_t {
+    int32_t& slot = point_of[grid_index(i, j)];
+    if (slot >= 0) return size_t(slot);
+    slot = int32_t(g.values.size() / per);
+    g.values.resize(g.values.size() + per, Rgb(0.0f));
+    Vec3 q, o[2];
+    place(grid_uv(i, j), q, o);
+    std::array<Rgb, 2> value;
+    float unused = 0;
+    for (uint32_t el : stored) {
+      element_irradiance(n, el, q, o, rng, counters, value, unused);
+      deposit(n, el, q, value, &g.values[size_t(slot) * per]);
+    }
+    return size_t(slot);
+  };
+  auto total_at = [&](size_t point) {
+    float t = 0;
+    for (size_t b = 0; b < per; ++b) t += g.values[point * per + b].mean();
+    return t;
+  };
+  g.cells.push_back(GatherCell{0, 0, grid, -1, {0, 1, 2, 3}});
+  for (size_t c = 0; c < g.cells.size(); ++c) {
+    const GatherCell cell = g.cells[c];
+    if (cell.size < 2 || stored.empty()) continue;
+    const int h = cell.size / 2;
+    const size_t centre = evaluate(cell.i + h, cell.j + h);
+    float corners = 0;
+    for (size_t k : cell.point) corners += total_at(k);
+    if (!(std::fabs(total_at(centre) - 0.25f * corners) > threshold)) continue;
+    const size_t bottom = evaluate(cell.i + h, cell.j), top = evaluate(cell.i + h, cell.j + cell.size);
+    const size_t left = evaluate(cell.i, cell.j + h), right = evaluate(cell.i + cell.size, cell.j + h);
+    g.cells[c].first_child = int32_t(g.cells.size());
+    const auto& q = cell.point;  // (0,0) (1,0) (1,1) (0,1)
+    g.cells.push_back(GatherCell{cell.i, cell.j, h, -1, {q[0], bottom, centre, left}});
+    g.cells.push_back(GatherCell{cell.i + h, cell.j, h, -1, {bottom, q[1], right, centre}});
+    g.cells.push_back(GatherCell{cell.i, cell.j + h, h, -1, {left, centre, top, q[3]}});
+    g.cells.push_back(GatherCell{cell.i + h, cell.j + h, h, -1, {centre, right, q[2], top}});
   }
   return g;
 }
 
 void Gatherer::interpolate(const RadiosityNode& leaf, const LeafGather& g, Vec2 uv, Rgb* out) const {
-  const size_t per = 2 * size_t(leaf.bins);
-  const float s = std::clamp((uv.x - leaf.u0) / leaf.size, 0.0f, 1.0f);
-  const float t = std::clamp((uv.y - leaf.v0) / leaf.size, 0.0f, 1.0f);
+  const int grid = 1 << kMaxCellDepth;
+  const float gu = std::clamp((uv.x - leaf.u0) / leaf.size, 0.0f, 1.0f) * float(grid);
+  const float gv = std::clamp((uv.y - leaf.v0) / leaf.size, 0.0f, 1.0f) * float(grid);
+  const GatherCell* cell = &g.cells[0];
+  while (cell->first_child >= 0) {
+    const int h = cell->size / 2;
+    const int child = (gu >= float(cell->i + h) ? 1 : 0) + (gv >= float(cell->j + h) ? 2 : 0);
+    cell = &g.cells[size_t(cell->first_child + child)];
+  }
+  const float s = std::clamp((gu - float(cell->i)) / float(cell->size), 0.0f, 1.0f);
+  const float t = std::clamp((gv - float(cell->j)) / float(cell->size), 0.0f, 1.0f);
   const float w[4] = {(1 - s) * (1 - t), s * (1 - t), s * t, (1 - s) * t};
-  for (size_t b = 0; b < per; ++b)
-    out[b] = g.corner[b] * w[0] + g.corner[per + b] * w[1] + g.corner[2 * per + b] * w[2] + g.corner[3 * per + b] * w[3];
+  const size_t per = g.per;
+  const Rgb* c0 = &g.values[cell->point[0] * per];
+  const Rgb* c1 = &g.values[cell->point[1] * per];
+  const Rgb* c2 = &g.values[cell->point[2] * per];
+  const Rgb* c3 = &g.values[cell->point[3] * per];
+  for (size_t b = 0; b < per; ++b) out[b] = c0[b] * w[0] + c1[b] * w[1] + c2[b] * w[2] + c3[b] * w[3];
 }
 
 template <typename Gate>
@@ -738,6 +845,7 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
   stats.set("gather/list_elements/mean", built ? double(gatherer.list_total()) / double(built) : 0.0);
   stats.set("gather/list_elements/max", gatherer.list_max());
   stats.set("gather/elements/mean", built ? double(gatherer.elements_total()) / double(built) : 0.0);
+  stats.set("gather/cells/mean", built ? double(gatherer.cells_total()) / double(built) : 0.0);
   stats.set("memory/gather/cache_bytes", gatherer.cache_bytes());
   for (size_t t = 0; t < use.size(); ++t) {
     const GatherTexture& tx = gatherer.texture(t);
