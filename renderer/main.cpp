@@ -142,6 +142,13 @@ int run(const Options& opt) {
   stats.set("threads", opt.threads);
   stats.set("memory/peak_rss_bytes", peak_resident_bytes());
   stats.set("output", opt.output);
+  {
+    double sum[3] = {0, 0, 0};
+    for (const loom::Rgb& c : image->pixels())
+      for (int k = 0; k < 3; ++k) sum[k] += double(c[k]);
+    const double n = double(image->pixels().size());
+    stats.set("image/mean", {sum[0] / n, sum[1] / n, sum[2] / n});
+  }
   if (!opt.stats.empty())
     if (Status s = stats.write(opt.stats); !s) return fail(s.message());
 
