@@ -128,8 +128,11 @@ struct GatherTexture {
   ShadowMapView shadows;
   InterreflectionView interreflection;
   std::vector<Rgb> reflectance, transmittance;  // per micro-triangle
-  std::vector<Vec3> sphere_dir;                 // per sphere bin, tile frame (bin centres)
-  std::vector<float> bin_weight;                // per sphere bin: solid angle / projected solid angle
+  // Per sphere bin, tile frame: the integral of the direction over the bin, so
+  // that a surface of unit normal m facing all of the bin receives
+  // L dot(m, bin_vector) from radiance L there (its z is the projected solid angle).
+  std::vector<Vec3> bin_vector;
+  std::vector<float> inv_proj;                  // per sphere bin: 1 / projected solid angle
   float bin_solid_angle = 0;
 };
 
@@ -173,10 +176,20 @@ class Gatherer {
   // transparency of every textured patch crossed (finest cell), patches
   // `skip_a` and `skip_b` ignored.
   float transmission(Vec3 from, Vec3 to, uint32_t skip_a, uint32_t skip_b, uint64_t& rays) const;
-  // A uniform point on node `e` and its area.
+  // A uniform point on node `e`.
   Vec3 point_on(const RadiosityNode& e, Rng& rng) const {
     const Vec2 uv = uniform_uv(e, rng.uniform(), rng.uniform());
     return bilerp(nodes_[e.root].corners, uv.x, uv.y);
+  }
+  // A uniform point of the part of node `e` strictly in front of the plane
+  // through x with normal n (the part a form factor clipped to that plane
+  // sees), by rejection; false when a few tries find none (a sliver).
+  bool point_in_front(const RadiosityNode& e, Vec3 x, Vec3 n, Rng& rng, Vec3& y) const {
+    for (int attempt = 0; attempt < 16; ++attempt) {
+      y = point_on(e, rng);
+      if (dot(y - x, n) > 0) return true;
+    }
+    return false;
   }
   // Bilinear interpolation of a leaf's corner hemispheres at (u, v) of its root.
   void interpolate(const RadiosityNode& leaf, const LeafGather& g, Vec2 uv, Rgb* out) const;
@@ -222,11 +235,20 @@ Status Gatherer::open() {
     const int bins = t.tables->count;
     max_bins_ = std::max(max_bins_, size_t(bins));
     t.bin_solid_angle = float(t.tables->bins.solid_angle());
+    // The bins are equal-area images of the unit square: a uniform grid of
+    // points in a bin's square is uniform in its solid angle.
+    constexpr int kGrid = 16;
     for (int s = 0; s < 2 * bins; ++s) {
-      t.sphere_dir.push_back(t.tables->bins.sphere_direction(s));
-      // A bin's cosine-weighted irradiance over its projected solid angle is its
-      // mean radiance; times its solid angle, the irradiance on a plane facing it.
-      t.bin_weight.push_back(t.bin_solid_angle / t.tables->proj[size_t(s % bins)]);
+      Vec3 sum(0, 0, 0);
+      for (int a = 0; a < kGrid; ++a)
+        for (int b = 0; b < kGrid; ++b)
+          sum += t.tables->bins.sphere_direction(s, (float(a) + 0.5f) / kGrid, (float(b) + 0.5f) / kGrid);
+      // Scaled so that its normal part is the bin's exact projected solid angle:
+      // a flat micro-surface gets back exactly the irradiance the bin holds.
+      const float proj = t.tables->proj[size_t(s % bins)];
+      t.bin_vector.push_back(std::fabs(sum.z) > 0 ? sum * (proj / std::fabs(sum.z)) : sum);
+      // A bin's cosine-weighted irradiance over its projected solid angle is its mean radiance.
+      t.inv_proj.push_back(1.0f / t.tables->proj[size_t(s % bins)]);
     }
     const PackReader& pack = t.tables->pack;
     const PackHeader& h = pack.header();
@@ -338,9 +360,13 @@ void Gatherer::element_irradiance(const RadiosityNode& n, uint32_t j, Vec3 p, co
     const Vec3 away = p - centre;
     const Rgb l = sol_.radiance_toward(j, dot(away, em.normal) >= 0 ? 0 : 1, normalize(away));
     if (!(l.max_component() > 0)) continue;
+    // Visibility toward the part of the element the clipped form factor sees.
     float v = 0;
-    for (int r = 0; r < rays; ++r)
-      v += transmission(origin[side], point_on(em, rng), n.root, em.root, counters.vertex);
+    for (int r = 0; r < rays; ++r) {
+      Vec3 y;
+      v += point_in_front(em, p, normal, rng, y) ? transmission(origin[side], y, n.root, em.root, counters.vertex)
+                                                 : 1.0f;
+    }
     e[size_t(side)] = l * (kPi * ff * v / float(rays));
     ff_most = std::max(ff_most, ff);
   }
@@ -521,9 +547,10 @@ void Gatherer::add_gathering(const RadiosityNode& node, const HemisphereBins* hb
       if (!(ff > 0)) continue;
       const Vec3 from = offset_ray_origin(x, normal, sol_.scale_);
       for (int r = 0; r < rays; ++r) {
-        const Vec3 y = point_on(em, rng);
+        Vec3 y;
+        if (!point_in_front(em, x, normal, rng, y)) continue;
         const Vec3 wd = normalize(y - x);
-        if (!(dot(normal, wd) > 0) || !gate(wd)) continue;
+        if (!gate(wd)) continue;
         const float v = transmission(from, y, skip, em.root, counters.gathering);
         if (!(v > 0)) continue;
         size_t slot = size_t(side);
@@ -681,20 +708,23 @@ Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float t_hit, float s
     const auto sphere = size_t(2 * tx.tables->count);
     const uint64_t* bits = shadows ? tx.shadows.words().data() + size_t(tri) * tx.shadows.words_per_patch() : nullptr;
     const float* f = fi ? tx.interreflection.data().data() + size_t(tri) * sphere * 3 : nullptr;
-    // Sums over the incoming bins of mean radiance times solid angle, by the
-    // micro-surface's cosine on its facing side and on its far side, and by F_i.
+    // Sums over the incoming bins of the mean radiance times the bin's
+    // cosine-weighted solid angle on the micro-surface's facing side and on its
+    // far side (exact for a bin wholly on one side), and times the bin's solid
+    // angle by F_i (which is per unit irradiance on a plane facing the bin).
     Rgb lit(0.0f), behind(0.0f), inter(0.0f);
+    const float omega = tx.bin_solid_angle;
     for (size_t s = 0; s < sphere; ++s) {
       const Rgb& e = incoming[s];
       if (e.is_black()) continue;
       if (bits && !((bits[s / 64] >> (s % 64)) & 1u)) continue;
-      const Rgb weighted = e * tx.bin_weight[s];
-      const float c = dot(facing_local, tx.sphere_dir[s]);
+      const Rgb radiance = e * tx.inv_proj[s];
+      const float c = dot(facing_local, tx.bin_vector[s]);
       if (c > 0)
-        lit += weighted * c;
+        lit += radiance * c;
       else
-        behind += weighted * -c;
-      if (f) inter += weighted * Rgb(f[3 * s], f[3 * s + 1], f[3 * s + 2]);
+        behind += radiance * -c;
+      if (f) inter += radiance * Rgb(f[3 * s], f[3 * s + 1], f[3 * s + 2]) * omega;
     }
     const Rgb l = rho * (listed[0] + lit) + tau * (listed[1] + behind) + inter;
     return l;
@@ -735,7 +765,8 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
                             Stats& stats) {
   const int width = options.width > 0 ? options.width : scene.camera.width;
   const int height = options.height > 0 ? options.height : scene.camera.height;
-  if (width < 1 || height < 1 || width > kMaxImageSide || height > kMaxImageSide)
+  if (options.width < 0 || options.height < 0 || width < 1 || height < 1 || width > kMaxImageSide ||
+      height > kMaxImageSide)
     return error("image size {}x{} is out of range; expected 1..{} per side", width, height, kMaxImageSide);
   if (options.spp < 1 || options.spp > kMaxSpp)
     return error("--spp {} is out of range; expected 1..{}", options.spp, kMaxSpp);
