@@ -34,7 +34,7 @@ struct BakeOptions {
   int bounces = 16;            // most interactions per path
   uint64_t seed = 1;
   int threads = 0;             // 0: all cores
-  int shadow_rays_per_bin = 4;
+  int shadow_rays_per_bin = 5;  // odd: no ties in the majority vote
   int form_factor_rays = 256;  // per micro-patch, for F_i
   std::string vdb_grid;        // .vdb input: grid name ("" = first level set)
   std::optional<Rgb> reflectance_override;

@@ -26,8 +26,10 @@ struct ShadowOptions {
   int bins_per_axis = 8;
   // Rays per bin. 1: the bin's centre direction. More: n-rooks jittered
   // directions inside the bin; the bit is set when more than half of them
-  // escape (a tie counts as shadowed).
-  int rays_per_bin = 4;
+  // escape (a tie counts as shadowed). Odd by default: with an even count the
+  // ties bias half-visible bins to shadow (4 rays left a brick wall's virtual
+  // ray tracing 1.2% darker than 1, 5 or 9 rays).
+  int rays_per_bin = 5;
   uint64_t seed = 1;  // patch p draws from Rng(seed, p): the same bits on any thread count
   Progress* progress = nullptr;  // advanced once per micro-patch
 };
