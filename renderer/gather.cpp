@@ -62,6 +62,9 @@ struct Scratch {
 // Gathering cells split a leaf by a quadtree on a grid of 2^kMaxCellDepth
 // finest cells a side; a cell is interpolated bilinearly between its corners.
 constexpr int kMaxCellDepth = 3;
+// An element is refined when what it brings times its children's spread of
+// radiance exceeds this fraction of the leaf's eps-gather bound.
+constexpr float kSpreadFraction = 0.05f;
 struct GatherCell {
   int i = 0, j = 0, size = 0;         // grid position and side, in finest cells
   int32_t first_child = -1;           // four consecutive cells, (u, v) order
@@ -216,6 +219,7 @@ class Gatherer {
   const GatherOptions& options_;
   std::vector<GatherTexture> textures_;  // per scene texture (tables null where unused)
   std::vector<uint8_t> lit_;             // per initial patch: any outgoing radiance
+  std::vector<float> spread_;            // per node: its children's spread of radiance
   float floor_irradiance_ = 0;           // the smallest reference irradiance of a leaf
   size_t max_bins_ = 1;
   std::unique_ptr<std::atomic<LeafGather*>[]> cache_;
@@ -279,6 +283,22 @@ Status Gatherer::open() {
       t.reflectance.emplace_back(f[0], f[1], f[2]);
       t.transmittance.emplace_back(f[3], f[4], f[5]);
     }
+  }
+  // Per node: the spread of its children's radiance (max - min over mean of
+  // both sides' exitance), 0 for a leaf.
+  spread_.assign(nodes_.size(), 0.0f);
+  for (size_t i = 0; i < nodes_.size(); ++i) {
+    const RadiosityNode& node = nodes_[i];
+    if (node.first_child < 0) continue;
+    float lo = std::numeric_limits<float>::infinity(), hi = 0, mean = 0;
+    for (int c = 0; c < 4; ++c) {
+      const RadiosityNode& child = nodes_[size_t(node.first_child + c)];
+      const float b = child.exitance[0].mean() + child.exitance[1].mean();
+      lo = std::min(lo, b);
+      hi = std::max(hi, b);
+      mean += 0.25f * b;
+    }
+    spread_[i] = mean > 0 ? (hi - lo) / mean : 0.0f;
   }
   lit_.assign(sol_.patch_count(), 0);
   for (size_t p = 0; p < sol_.patch_count(); ++p)
@@ -452,7 +472,11 @@ LeafGather Gatherer::build_leaf(uint32_t id, Counters& counters) const {
     // few of its bins, are replaced by their children.
     const RadiosityNode& em = nodes_[j];
     const bool wide = directional && ff_most > 4.0f / float(n.bins) && most > 0.1f * threshold;
-    if (em.first_child >= 0 && g.elements < uint32_t(kMaxGatherElements) && (most > threshold || wide)) {
+    // An element read by its mean radiance errs by up to its children's spread
+    // of radiance times what it brings (a lamp's bright spot on a big floor
+    // element, seen at a better angle than the element's dark part).
+    const bool uneven = most * spread_[j] > kSpreadFraction * threshold;
+    if (em.first_child >= 0 && g.elements < uint32_t(kMaxGatherElements) && (most > threshold || wide || uneven)) {
       for (int c = 3; c >= 0; --c) stack.push_back(uint32_t(em.first_child + c));
       continue;
     }
