@@ -154,9 +154,11 @@ class Gatherer {
   size_t texture_count() const { return textures_.size(); }
   const GatherTexture& texture(size_t i) const { return textures_[i]; }
 
-  // Radiance arriving at the camera along `ray` (unit direction); `spread` is
-  // the sub-pixel's footprint per unit distance.
-  Rgb radiance(Ray ray, float spread, float travelled, int depth, Rng& rng, Scratch& scratch) const;
+  // Radiance arriving at the camera along `ray` (unit direction, from the
+  // camera: rays going on behind a surface keep their origin and move tmin, so
+  // a hit's t is its distance from the camera); `spread` is the sub-pixel's
+  // footprint per unit distance; `depth` counts the surfaces crossed so far.
+  Rgb radiance(Ray ray, float spread, int depth, Rng& rng, Scratch& scratch) const;
 
   uint64_t leaves_built() const { return leaves_built_.load(); }
   uint64_t cache_bytes() const { return cache_bytes_.load(); }
@@ -207,9 +209,9 @@ class Gatherer {
   // transparency along d returned in `transparency`.
   Rgb shade_level(const RadiosityNode& node, const GatherTexture& tx, int level, Vec2 uv, Vec3 d,
                   const Rgb* incoming, float& transparency) const;
-  Rgb shade_textured(uint32_t patch, const Hit& hit, const Ray& ray, float spread, float travelled, int depth,
+  Rgb shade_textured(uint32_t patch, const Hit& hit, const Ray& ray, float spread, int depth,
                      Rng& rng, Scratch& scratch) const;
-  Rgb shade_virtual(uint32_t patch, const Ray& ray, float t_hit, float spread, float travelled, int depth, Rng& rng,
+  Rgb shade_virtual(uint32_t patch, const Ray& ray, float spread, int depth, Rng& rng,
                     Scratch& scratch) const;
   Rgb shade_plain(uint32_t patch, const Hit& hit, const Ray& ray, Rng& rng, Scratch& scratch) const;
 
@@ -613,13 +615,13 @@ Rgb Gatherer::shade_level(const RadiosityNode& node, const GatherTexture& tx, in
   return l;
 }
 
-Rgb Gatherer::shade_textured(uint32_t patch, const Hit& hit, const Ray& ray, float spread, float travelled, int depth,
+Rgb Gatherer::shade_textured(uint32_t patch, const Hit& hit, const Ray& ray, float spread, int depth,
                              Rng& rng, Scratch& scratch) const {
   const RadiosityNode& root = nodes_[patch];
   const GatherTexture& tx = textures_[size_t(root.texture)];
   TextureUse& use = scratch.use[size_t(root.texture)];
   const Vec2 uv = sol_.hit_uv(hit, ray);
-  const float distance = travelled + hit.t;
+  const float distance = hit.t;
   const float cosine = std::max(std::fabs(dot(root.normal, ray.dir)), 0.02f);
   const float tile_size = std::sqrt(length(root.corners[1] - root.corners[0]) * length(root.corners[3] - root.corners[0]));
   const float footprint = std::max(distance * spread / std::sqrt(cosine) / tile_size, 1e-12f);
@@ -634,7 +636,7 @@ Rgb Gatherer::shade_textured(uint32_t patch, const Hit& hit, const Ray& ray, flo
     const float w = std::min(lambda - float(bottom), 1.0f);
     if (w >= 1.0f || rng.uniform() < w) {
       use.virtual_weight += 1;
-      return shade_virtual(patch, ray, hit.t, spread, travelled, depth, rng, scratch);
+      return shade_virtual(patch, ray, spread, depth, rng, scratch);
     }
   }
   int l0 = std::clamp(int(std::floor(lambda)), 0, bottom);
@@ -663,12 +665,12 @@ Rgb Gatherer::shade_textured(uint32_t patch, const Hit& hit, const Ray& ray, flo
     behind.tmin = hit.t + 1e-5f * sol_.scale_;
     behind.tmax = std::numeric_limits<float>::infinity();
     ++scratch.counters.behind;
-    l += radiance(behind, spread, travelled, depth + 1, rng, scratch) * transparency;
+    l += radiance(behind, spread, depth + 1, rng, scratch) * transparency;
   }
   return l;
 }
 
-Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float t_hit, float spread, float travelled, int depth,
+Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float spread, int depth,
                             Rng& rng, Scratch& scratch) const {
   const RadiosityNode& root = nodes_[patch];
   const GatherTexture& tx = textures_[size_t(root.texture)];
@@ -683,7 +685,6 @@ Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float t_hit, float s
   // (from the back), or where it starts if it starts inside.
   const float entry_z = d.z < 0 ? micro.z_max() : micro.z_min();
   const float t_entry = std::max((entry_z - o.z) / d_tile.z, std::max(ray.tmin, 0.0f));
-  (void)t_hit;
   const Vec3 start = o + d_tile * t_entry;
   const PeriodicHit h = micro.trace(start, d);
   scratch.counters.virtual_queries += h.queries;
@@ -759,7 +760,7 @@ Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float t_hit, float s
   behind.tmin = t_world + 1e-5f * sol_.scale_;
   behind.tmax = std::numeric_limits<float>::infinity();
   ++scratch.counters.behind;
-  return radiance(behind, spread, travelled, depth + 1, rng, scratch);
+  return radiance(behind, spread, depth + 1, rng, scratch);
 }
 
 Rgb Gatherer::shade_plain(uint32_t patch, const Hit& hit, const Ray& ray, Rng& rng, Scratch& scratch) const {
@@ -777,11 +778,11 @@ Rgb Gatherer::shade_plain(uint32_t patch, const Hit& hit, const Ray& ray, Rng& r
   return l;
 }
 
-Rgb Gatherer::radiance(Ray ray, float spread, float travelled, int depth, Rng& rng, Scratch& scratch) const {
+Rgb Gatherer::radiance(Ray ray, float spread, int depth, Rng& rng, Scratch& scratch) const {
   const Hit hit = sol_.patch_rays_->intersect(ray);
   if (!hit.valid()) return Rgb(0.0f);
   const uint32_t patch = sol_.prim_patch_[hit.prim_id];
-  if (nodes_[patch].texture >= 0) return shade_textured(patch, hit, ray, spread, travelled, depth, rng, scratch);
+  if (nodes_[patch].texture >= 0) return shade_textured(patch, hit, ray, spread, depth, rng, scratch);
   return shade_plain(patch, hit, ray, rng, scratch);
 }
 
@@ -854,7 +855,7 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
               }
               const Ray ray = camera.ray(float(x) + std::min(jx, 0x1.fffffep-1f), float(y) + std::min(jy, 0x1.fffffep-1f));
               ++scratch.counters.camera;
-              const Rgb value = gatherer.radiance(ray, spread, 0.0f, 0, rng, scratch);
+              const Rgb value = gatherer.radiance(ray, spread, 0, rng, scratch);
               if (is_finite(value)) sum += Rgb(std::max(value.r, 0.0f), std::max(value.g, 0.0f), std::max(value.b, 0.0f));
             }
             image.at(x, y) = sum / float(options.spp);
