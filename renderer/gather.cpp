@@ -513,10 +513,13 @@ LeafGather Gatherer::build_leaf(uint32_t id, Counters& counters) const {
     for (size_t b = 0; b < per; ++b) t += g.values[point * per + b].mean();
     return t;
   };
+  // Cells are kept to a few MiB a leaf for packs with many bins.
+  const int depth = per <= 512 ? kMaxCellDepth : (per <= 2048 ? 1 : 0);
+  const int smallest = grid >> depth;
   g.cells.push_back(GatherCell{0, 0, grid, -1, {0, 1, 2, 3}});
   for (size_t c = 0; c < g.cells.size(); ++c) {
     const GatherCell cell = g.cells[c];
-    if (cell.size < 2 || stored.empty()) continue;
+    if (cell.size <= smallest || stored.empty()) continue;
     const int h = cell.size / 2;
     const size_t centre = evaluate(cell.i + h, cell.j + h);
     float corners = 0;

@@ -60,18 +60,11 @@ struct Packs {
   fs::path brick;
 };
 
+// The tests' bake settings (small and fast), plus `extra`.
 int run_bake(const fs::path& sample, const fs::path& out, const std::string& extra, std::string* err) {
-  const fs::path log = out.string() + ".log";
-  const std::string command =
-      fmt::format("'{}' '{}' -o '{}' --levels 3 --bins 4 --samples 1024 --bounces 100 --microfacets 64 "
-                  "--shadow-rays 16 --form-factor-rays 16 --seed 1 --threads 2 -q {} >'{}' 2>&1",
-                  kBake.string(), sample.string(), out.string(), extra, log.string());
-  const int status = std::system(command.c_str());
-  std::ifstream in(log);
-  std::ostringstream text;
-  text << in.rdbuf();
-  *err = text.str();
-  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return test::run_bake(kBake, sample, out,
+                        std::string("--levels 3 --bins 4 --samples 1024 --bounces 100 --microfacets 64 "
+                                    "--shadow-rays 16 --form-factor-rays 16 --seed 1 --threads 2 -q ") + extra, err);
 }
 
 const Packs& packs() {
@@ -517,53 +510,7 @@ TEST(GatherTextured, CloseUpAgreesWithTheExplicitPathTracer) {
 namespace loom::render {
 namespace {
 
-// ---------------------------------------------------------------------------
-// A flat Lambertian tile: micro-geometry one square at z = 0 of reflectance
-// `albedo`, every level's BRDF albedo / pi in every cell and bin pair, nothing
-// transmitted, every self-shadow bit set, F_i 0. Its explicit form is a plain
-// floor, and every level and virtual ray tracing must shade it alike.
-std::string write_flat_pack(const std::string& name, float albedo, int bins, int levels) {
-  // One file per process: ctest may run this binary's tests side by side.
-  const std::string path = fmt::format("{}/{}_{}.btfpack", ::testing::TempDir(), name, ::getpid());
-  PackHeader header;
-  header.bins_per_axis = bins;
-  header.levels = levels;
-  header.micro_patch_count = header.triangle_count = 2;
-  header.vertex_count = 4;
-  header.material_count = 1;
-  header.z_min = -1e-4f;
-  header.z_max = 1e-4f;
-  const size_t b = size_t(bins) * size_t(bins);
-  std::vector<std::vector<float>> brdf(static_cast<size_t>(levels)), zero(static_cast<size_t>(levels)),
-      tau(static_cast<size_t>(levels));
-  for (int l = 0; l < levels; ++l) {
-    const size_t cells = size_t(1) << (2 * l);
-    brdf[size_t(l)].assign(cells * b * b * 3, albedo / kPi);
-    zero[size_t(l)].assign(cells * b * b * 3, 0.0f);
-    tau[size_t(l)].assign(cells * b, 0.0f);
-  }
-  const std::vector<uint64_t> shadow(2 * ((2 * b + 63) / 64), ~uint64_t(0));
-  const std::vector<float> fi(2 * 2 * b * 3, 0.0f);
-  const std::vector<float> vertices{0, 0, 0, 1, 0, 0, 1, 1, 0, 0, 1, 0};
-  const std::vector<uint32_t> triangles{0, 1, 2, 0, 2, 3}, face_materials{0, 0};
-  const std::vector<float> materials{albedo, albedo, albedo, 0, 0, 0};
-  PackWriter writer(header);
-  for (int l = 0; l < levels; ++l)
-    for (Side side : {Side::kFront, Side::kBack}) {
-      EXPECT_TRUE(writer.add(brdf_kind(side), l, std::span<const float>(brdf[size_t(l)])).is_ok());
-      EXPECT_TRUE(writer.add(btdf_kind(side), l, std::span<const float>(zero[size_t(l)])).is_ok());
-      EXPECT_TRUE(writer.add(transparency_kind(side), l, std::span<const float>(tau[size_t(l)])).is_ok());
-    }
-  EXPECT_TRUE(writer.add(BlobKind::kShadowMaps, 0, std::span<const uint64_t>(shadow)).is_ok());
-  EXPECT_TRUE(writer.add(BlobKind::kInterreflection, 0, std::span<const float>(fi)).is_ok());
-  EXPECT_TRUE(writer.add(BlobKind::kVertices, 0, std::span<const float>(vertices)).is_ok());
-  EXPECT_TRUE(writer.add(BlobKind::kTriangles, 0, std::span<const uint32_t>(triangles)).is_ok());
-  EXPECT_TRUE(writer.add(BlobKind::kTriangleMaterials, 0, std::span<const uint32_t>(face_materials)).is_ok());
-  EXPECT_TRUE(writer.add(BlobKind::kMaterials, 0, std::span<const float>(materials)).is_ok());
-  const Status written = writer.write(path);
-  EXPECT_TRUE(written.is_ok()) << written.message();
-  return path;
-}
+using test::write_flat_pack;
 
 // ---------------------------------------------------------------------------
 // 3) A long floor seen at a grazing angle under a wide overhead light (8 x 12 at

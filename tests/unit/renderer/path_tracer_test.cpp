@@ -168,40 +168,9 @@ TEST(PathTracer, StratifiedErrorFallsAtLeastAsFast) {
   EXPECT_LT(mse_slope(true, {4, 16, 64, 256}, 16384), -0.9);
 }
 
-// A pack whose micro-geometry is a flat square at z = 0 of reflectance `albedo`
-// and diffuse transmittance `transmittance` (tables zero: the path tracer uses
-// only the micro-geometry).
+// A flat tile pack: the path tracer reads only its micro-geometry.
 std::string write_flat_tile_pack(const std::string& name, float albedo, float transmittance = 0.0f) {
-  const std::string path = ::testing::TempDir() + "/" + name + ".btfpack";
-  PackHeader header;
-  header.bins_per_axis = 1;
-  header.levels = 1;
-  header.micro_patch_count = header.triangle_count = 2;
-  header.vertex_count = 4;
-  header.material_count = 1;
-  header.z_min = -1e-4f;
-  header.z_max = 1e-4f;
-  static std::vector<float> bsdf(3, 0.0f), transparency(1, 0.0f), fi(2 * 2 * 3, 0.0f);
-  static std::vector<uint64_t> shadow(2, ~uint64_t(0));
-  static const std::vector<float> vertices{0, 0, 0, 1, 0, 0, 1, 1, 0, 0, 1, 0};
-  static const std::vector<uint32_t> triangles{0, 1, 2, 0, 2, 3}, face_materials{0, 0};
-  static std::vector<float> materials;
-  materials = {albedo, albedo, albedo, transmittance, transmittance, transmittance};
-  PackWriter writer(header);
-  for (Side side : {Side::kFront, Side::kBack}) {
-    EXPECT_TRUE(writer.add(brdf_kind(side), 0, std::span<const float>(bsdf)).is_ok());
-    EXPECT_TRUE(writer.add(btdf_kind(side), 0, std::span<const float>(bsdf)).is_ok());
-    EXPECT_TRUE(writer.add(transparency_kind(side), 0, std::span<const float>(transparency)).is_ok());
-  }
-  EXPECT_TRUE(writer.add(BlobKind::kShadowMaps, 0, std::span<const uint64_t>(shadow)).is_ok());
-  EXPECT_TRUE(writer.add(BlobKind::kInterreflection, 0, std::span<const float>(fi)).is_ok());
-  EXPECT_TRUE(writer.add(BlobKind::kVertices, 0, std::span<const float>(vertices)).is_ok());
-  EXPECT_TRUE(writer.add(BlobKind::kTriangles, 0, std::span<const uint32_t>(triangles)).is_ok());
-  EXPECT_TRUE(writer.add(BlobKind::kTriangleMaterials, 0, std::span<const uint32_t>(face_materials)).is_ok());
-  EXPECT_TRUE(writer.add(BlobKind::kMaterials, 0, std::span<const float>(materials)).is_ok());
-  const Status written = writer.write(path);
-  EXPECT_TRUE(written.is_ok()) << written.message();
-  return path;
+  return test::write_flat_pack(name, albedo, 1, 1, transmittance);
 }
 
 std::string lamp_over_floor(const std::string& floor_object, const std::string& textures) {

@@ -46,18 +46,11 @@ struct Packs {
   fs::path white, brick, grid, wicker;
 };
 
+// The tests' bake settings (small and fast), plus `extra`.
 int run_bake(const fs::path& sample, const fs::path& out, const std::string& extra, std::string* err) {
-  const fs::path log = out.string() + ".log";
-  const std::string command =
-      fmt::format("'{}' '{}' -o '{}' --levels 2 --bins 4 --samples 1024 --bounces 100 --microfacets 64 "
-                  "--shadow-rays 4 --form-factor-rays 4 --seed 1 --threads 2 -q {} >'{}' 2>&1",
-                  kBake.string(), sample.string(), out.string(), extra, log.string());
-  const int status = std::system(command.c_str());
-  std::ifstream in(log);
-  std::ostringstream text;
-  text << in.rdbuf();
-  *err = text.str();
-  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return test::run_bake(kBake, sample, out,
+                        std::string("--levels 2 --bins 4 --samples 1024 --bounces 100 --microfacets 64 "
+                                    "--shadow-rays 4 --form-factor-rays 4 --seed 1 --threads 2 -q ") + extra, err);
 }
 
 const Packs& packs() {

@@ -1,13 +1,22 @@
 // Analytic test scenes shared by the renderer's tests.
 #pragma once
 
+#include <sys/wait.h>
+
 #include <array>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <string>
+#include <unistd.h>
+#include <vector>
 
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include "common/math.h"
+#include "formats/pack.h"
 #include "formats/scene.h"
 #include "renderer/radiosity.h"
 
@@ -69,6 +78,72 @@ inline int count_bad_leaves(const RadiositySolution& sol) {
         !(l.area > 0))
       ++bad;
   return bad;
+}
+
+// Runs the loom-bake binary `bake` on `sample` into `out` with `options`
+// (its output kept in OUT.log, returned in *log); the exit status, -1 when it
+// did not exit normally.
+inline int run_bake(const std::filesystem::path& bake, const std::filesystem::path& sample,
+                    const std::filesystem::path& out, const std::string& options, std::string* log) {
+  const std::filesystem::path log_path = out.string() + ".log";
+  const std::string command = fmt::format("'{}' '{}' -o '{}' {} >'{}' 2>&1", bake.string(), sample.string(),
+                                          out.string(), options, log_path.string());
+  const int status = std::system(command.c_str());
+  std::ifstream in(log_path);
+  std::ostringstream text;
+  text << in.rdbuf();
+  *log = text.str();
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+// A flat Lambertian tile, written into the test's temporary folder:
+// micro-geometry one square at z = 0 of reflectance `albedo` and diffuse
+// transmittance `transmittance`, every level's BRDF albedo / pi and BTDF
+// transmittance / pi in every cell and bin pair, no holes, every self-shadow
+// bit set, F_i 0. Its explicit form is a plain floor (or thin sheet), and every
+// level and virtual ray tracing must shade it alike.
+inline std::string write_flat_pack(const std::string& name, float albedo, int bins, int levels,
+                                   float transmittance = 0.0f) {
+  // One file per process: ctest may run this binary's tests side by side.
+  const std::string path = fmt::format("{}/{}_{}.btfpack", ::testing::TempDir(), name, ::getpid());
+  PackHeader header;
+  header.bins_per_axis = bins;
+  header.levels = levels;
+  header.micro_patch_count = header.triangle_count = 2;
+  header.vertex_count = 4;
+  header.material_count = 1;
+  header.z_min = -1e-4f;
+  header.z_max = 1e-4f;
+  const size_t b = size_t(bins) * size_t(bins);
+  std::vector<std::vector<float>> brdf(static_cast<size_t>(levels)), btdf(static_cast<size_t>(levels)),
+      tau(static_cast<size_t>(levels));
+  for (int l = 0; l < levels; ++l) {
+    const size_t cells = size_t(1) << (2 * l);
+    brdf[size_t(l)].assign(cells * b * b * 3, albedo / kPi);
+    btdf[size_t(l)].assign(cells * b * b * 3, transmittance / kPi);
+    tau[size_t(l)].assign(cells * b, 0.0f);
+  }
+  const std::vector<uint64_t> shadow(2 * ((2 * b + 63) / 64), ~uint64_t(0));
+  const std::vector<float> fi(2 * 2 * b * 3, 0.0f);
+  const std::vector<float> vertices{0, 0, 0, 1, 0, 0, 1, 1, 0, 0, 1, 0};
+  const std::vector<uint32_t> triangles{0, 1, 2, 0, 2, 3}, face_materials{0, 0};
+  const std::vector<float> materials{albedo, albedo, albedo, transmittance, transmittance, transmittance};
+  PackWriter writer(header);
+  for (int l = 0; l < levels; ++l)
+    for (Side side : {Side::kFront, Side::kBack}) {
+      EXPECT_TRUE(writer.add(brdf_kind(side), l, std::span<const float>(brdf[size_t(l)])).is_ok());
+      EXPECT_TRUE(writer.add(btdf_kind(side), l, std::span<const float>(btdf[size_t(l)])).is_ok());
+      EXPECT_TRUE(writer.add(transparency_kind(side), l, std::span<const float>(tau[size_t(l)])).is_ok());
+    }
+  EXPECT_TRUE(writer.add(BlobKind::kShadowMaps, 0, std::span<const uint64_t>(shadow)).is_ok());
+  EXPECT_TRUE(writer.add(BlobKind::kInterreflection, 0, std::span<const float>(fi)).is_ok());
+  EXPECT_TRUE(writer.add(BlobKind::kVertices, 0, std::span<const float>(vertices)).is_ok());
+  EXPECT_TRUE(writer.add(BlobKind::kTriangles, 0, std::span<const uint32_t>(triangles)).is_ok());
+  EXPECT_TRUE(writer.add(BlobKind::kTriangleMaterials, 0, std::span<const uint32_t>(face_materials)).is_ok());
+  EXPECT_TRUE(writer.add(BlobKind::kMaterials, 0, std::span<const float>(materials)).is_ok());
+  const Status written = writer.write(path);
+  EXPECT_TRUE(written.is_ok()) << written.message();
+  return path;
 }
 
 }  // namespace loom::render::test
