@@ -131,10 +131,7 @@ RadiositySolution solve_or_die(const Scene& scene, double eps, int max_depth = 6
   o.visibility_rays = 8;
   o.tolerance = 1e-5;
   o.iterations = 400;
-  Stats stats;
-  auto sol = solve_radiosity(scene, o, stats);
-  EXPECT_TRUE(sol.is_ok()) << sol.message();
-  return sol.is_ok() ? std::move(sol).value() : RadiositySolution{};
+  return test::solve_or_die(scene, o);
 }
 
 GatherOptions gather_options(int spp) {

@@ -44,12 +44,7 @@ std::string scene_text(const std::string& materials, const std::vector<QuadSpec>
                      materials, objects);
 }
 
-RadiositySolution solve_or_die(const Scene& scene, const RadiosityOptions& options) {
-  Stats stats;
-  auto sol = solve_radiosity(scene, options, stats);
-  EXPECT_TRUE(sol.is_ok()) << sol.message();
-  return sol.is_ok() ? std::move(sol).value() : RadiositySolution{};
-}
+using test::solve_or_die;
 
 RadiosityOptions robust_options(double eps) {
   RadiosityOptions o;

@@ -16,6 +16,7 @@
 #include <gtest/gtest.h>
 
 #include "common/math.h"
+#include "common/stats.h"
 #include "formats/pack.h"
 #include "formats/scene.h"
 #include "renderer/radiosity.h"
@@ -66,6 +67,15 @@ inline QuadSpec facing(const std::string& what, Vec3 a, Vec3 b, Vec3 c, Vec3 d, 
   const Vec3 centre = (a + b + c + d) * 0.25f;
   if (dot(n, toward - centre) >= 0) return {what, {a, b, c, d}};
   return {what, {a, d, c, b}};
+}
+
+// Solves a scene a test expects to solve (a failure is reported, and the
+// test's later checks fail on the empty solution).
+inline RadiositySolution solve_or_die(const Scene& scene, const RadiosityOptions& options) {
+  Stats stats;
+  auto sol = solve_radiosity(scene, options, stats);
+  EXPECT_TRUE(sol.is_ok()) << sol.message();
+  return sol.is_ok() ? std::move(sol).value() : RadiositySolution{};
 }
 
 // The number of a solution's leaves with a non-finite or negative radiance or
