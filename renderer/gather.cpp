@@ -810,6 +810,10 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
     return error("--levels {} is out of range; expected 0 (all) ..{}", options.levels, kPackMaxLevels);
   if (options.threads < 0 || options.threads > kMaxThreads)
     return error("--threads {} is out of range; expected 0 (all cores) ..{}", options.threads, kMaxThreads);
+  if (solution.patch_count() > options.max_patches)
+    return error("the scene has {} initial patches, more than the {} final gathering handles (each leaf gathers "
+                 "from every initial patch); render it with --method radiosity or --method path",
+                 solution.patch_count(), options.max_patches);
 
   const Timer setup;
   Gatherer gatherer(scene, solution, options);

@@ -57,6 +57,9 @@ struct GatherOptions {
   int threads = 0;             // 0: all cores
   int width = 0, height = 0;   // 0: the scene camera's
   bool progress = true;
+  // Gathering starts every leaf from every initial patch (not from clusters):
+  // scenes with more initial patches than this are refused.
+  size_t max_patches = 4096;
 };
 
 inline constexpr int kMaxGatherRays = 256;

@@ -1068,6 +1068,9 @@ TEST(GatherOptionsCheck, BadOptionsAreRefused) {
       {"--threads", [](GatherOptions& o) { o.threads = -1; }},
       {"--threads", [](GatherOptions& o) { o.threads = kMaxThreads + 1; }},
       {"image size", [](GatherOptions& o) { o.width = 16385; }},
+      {"image size", [](GatherOptions& o) { o.width = -1; }},
+      // The furnace has 6 initial patches.
+      {"initial patches", [](GatherOptions& o) { o.max_patches = 5; }},
   };
   for (const Case& c : cases) {
     GatherOptions o = gather_options(1);
