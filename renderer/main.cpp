@@ -181,9 +181,9 @@ int main(int argc, char** argv) {
   app.add_option("--export-explicit", opt.export_explicit,
                  "Write the explicit scene (textured quads replaced by their tiled micro-geometry) as OBJ+MTL");
   app.add_option("--method", opt.method,
-                 "Rendering method: gather (default: radiosity, then ray-traced final gathering with virtual ray tracing; "
-                 "scenes of at most 4096 initial patches: quads, mesh triangles, texture tiles; "
-                 "below the pyramid), path (the unbiased reference path tracer; textured quads are drawn in their "
+                 "Rendering method: gather (default: radiosity, then ray-traced final gathering with virtual ray tracing "
+                 "below the pyramid; for scenes of at most 4096 initial patches: quads, mesh triangles, texture tiles), "
+                 "path (the unbiased reference path tracer; textured quads are drawn in their "
                  "explicit form) or radiosity (directional hierarchical radiosity with clustering, written as a direct "
                  "view of the solution)")
       ->check(CLI::IsMember({"gather", "path", "radiosity"}));
