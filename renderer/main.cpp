@@ -163,9 +163,11 @@ int run(const Options& opt) {
   const double rays = j["rays"]["total"].get<double>();
   const double render_s =
       opt.method == "path" ? j["time"]["render_s"].get<double>() : j["time"]["gather"]["render_s"].get<double>();
-  std::printf("loom-render: %s %dx%d, %d spp, %.2f s render (%.2f s total), %.1f M rays, %.2f M rays/s, peak %.0f MiB\n",
-              opt.method.c_str(), image->width(), image->height(), j["samples"]["per_pixel"].get<int>(), render_s, total.seconds(), rays * 1e-6,
-              render_s > 0 ? rays * 1e-6 / render_s : 0.0, double(peak_resident_bytes()) / (1024.0 * 1024.0));
+  std::printf("loom-render: %s %dx%d, %d spp, %.2f s render (%.2f s total), %.1f M rays, %.2f M rays/s, "
+              "peak %.0f MiB\n",
+              opt.method.c_str(), image->width(), image->height(), j["samples"]["per_pixel"].get<int>(), render_s,
+              total.seconds(), rays * 1e-6, render_s > 0 ? rays * 1e-6 / render_s : 0.0,
+              double(peak_resident_bytes()) / (1024.0 * 1024.0));
   return 0;
 }
 
