@@ -32,6 +32,15 @@ if(LOOM_SANITIZE)
   target_link_options(loom_warnings INTERFACE -fsanitize=address,undefined)
 endif()
 
+option(LOOM_FUZZ "Build the libFuzzer targets of tests/fuzz (clang only; instruments every Loom target)" OFF)
+if(LOOM_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "LOOM_FUZZ needs clang: configure with CXX=clang++ (tools/fuzz does)")
+  endif()
+  target_compile_options(loom_warnings INTERFACE -fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
+  target_link_options(loom_warnings INTERFACE -fsanitize=address,undefined)
+endif()
+
 include(cmake/dependencies.cmake)
 
 enable_testing()

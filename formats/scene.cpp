@@ -269,6 +269,11 @@ class Parser {
       std::string what = e.what();
       if (auto p = what.find("parse error"); p != std::string::npos) what = what.substr(p);
       return Status::error(fmt::format("{}: not valid JSON: {}", source_, what));
+    } catch (const json::out_of_range& e) {
+      // A number beyond double's range (1e400): found by fuzzing.
+      std::string what = e.what();
+      if (auto p = what.find("number overflow"); p != std::string::npos) what = what.substr(p);
+      return Status::error(fmt::format("{}: not valid JSON: {}", source_, what));
     }
     Scene scene;
     if (!root.is_object()) return fail("", fmt::format("expected a JSON object, found {}", type_name(root)));

@@ -73,6 +73,8 @@ INSTANTIATE_TEST_SUITE_P(
     Kinds, MalformedScene,
     ::testing::Values(
         BadScene{"not json", "{\"camera\": [1, 2,", {"not valid JSON", "line 1"}},
+        // Found by tools/fuzz scene_parser: nlohmann throws out_of_range, not parse_error.
+        BadScene{"number overflow", "{\"camera\": {\"eye\": [1e400, 0, 0]}}", {"not valid JSON", "number overflow"}},
         BadScene{"not an object", "[1, 2, 3]", {"expected a JSON object", "array"}},
         BadScene{"no camera", R"({"objects": []})", {"missing \"camera\""}},
         BadScene{"unknown top key", std::string("{") + kCamera + R"(, "objects": [], "lights": []})",

@@ -1,0 +1,9 @@
+// libFuzzer target: the OBJ loader (common/mesh.h, tinyobjloader underneath).
+#include "common/mesh.h"
+#include "tests/fuzz/fuzz_input.h"
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  auto mesh = loom::load_mesh(loom::fuzz::write_input(data, size, ".obj"));
+  if (mesh) (void)mesh->triangle_count();
+  return 0;
+}

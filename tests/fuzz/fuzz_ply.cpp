@@ -1,0 +1,9 @@
+// libFuzzer target: Loom's own bounded PLY loader (common/mesh.h).
+#include "common/mesh.h"
+#include "tests/fuzz/fuzz_input.h"
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  auto mesh = loom::load_mesh(loom::fuzz::write_input(data, size, ".ply"));
+  if (mesh) (void)mesh->triangle_count();
+  return 0;
+}
