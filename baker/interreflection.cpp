@@ -1,11 +1,13 @@
-// Texture-scale inter-reflection F_i by one-bounce micro-radiosity on the
-// periodic micro-patches (see interreflection.h for the exact definition).
+// Texture-scale inter-reflection F_i by micro-radiosity on the periodic
+// micro-patches (see interreflection.h for the exact definition).
 //
 //   1. Per patch (parallel): form-factor rays from its front side, tallied by
 //      (patch hit, side hit); and, per incident bin, its direct irradiance
 //      E_j = V_j |n_j . w_k| with the lit side in its sign.
 //   2. Per patch (parallel): for every bin, gather the radiosity of the sides its
 //      rays hit, B = rho E on the lit side, tau E on the other.
+//   3. More bounces, or translucent patches: iterate the micro-radiosity on the
+//      same tallies from both sides (the front's radiance summed over bounces).
 #include "baker/interreflection.h"
 
 #include <algorithm>
@@ -106,7 +108,8 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
 
   // Step 1 output. irradiance[j][k] = V_j |n_j . w_k|, signed: > 0 when the front
   // side is lit, < 0 the back. irradiance_var: its estimate's variance.
-  // tallies[2 i + side]: what side `side` of patch i sees (back only when bouncing more than once).
+  // tallies[2 i + side]: what side `side` of patch i sees (the back only when
+  // bouncing more than once or when i transmits).
   std::vector<std::vector<Tally>> tallies(2 * patch_count);
   std::vector<float> irradiance(patch_count * bin_count, 0.0f);
   std::vector<float> irradiance_var(patch_count * bin_count, 0.0f);

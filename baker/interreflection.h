@@ -1,6 +1,7 @@
 // Texture-scale inter-reflection F_i (paper §4): per micro-patch i and incident
-// sphere bin k, the one-bounce inter-reflected radiance leaving patch i per unit
-// incident irradiance arriving from bin k's direction, computed by micro-radiosity
+// sphere bin k, the inter-reflected radiance leaving patch i per unit incident
+// irradiance arriving from bin k's direction (one bounce as defined below, more
+// with InterreflectionOptions::bounces), computed by micro-radiosity
 // on the periodic micro-patches (form factors by cosine-weighted rays with
 // wrap-around, direct visibility per bin, one bounce).
 //
