@@ -34,8 +34,6 @@ namespace {
 constexpr int kTileSize = 16;
 // Textured patches (or slabs) a camera ray may cross before it is cut.
 constexpr int kMaxBehind = 32;
-// Surfaces a visibility ray may pass through before it counts as blocked.
-constexpr int kMaxCrossings = 64;
 // Corners are sampled this far inside the leaf (fraction of its side), so that a
 // corner on a hinge does not sit on the neighbouring wall.
 constexpr float kCornerInset = 1e-3f;
@@ -177,9 +175,8 @@ class Gatherer {
                           Counters& counters, std::array<Rgb, 2>& e, float& ff_most) const;
   // Adds e into `out` (per bin of n's frame toward j's centre, or per side).
   void deposit(const RadiosityNode& n, uint32_t j, Vec3 p, const std::array<Rgb, 2>& e, Rgb* out) const;
-  // Fraction of light from `to` reaching `from`: 0 at an opaque patch, times the
-  // transparency of every textured patch crossed (finest cell), patches
-  // `skip_a` and `skip_b` ignored.
+  // Fraction of light from `to` reaching `from` (RadiositySolution::transmission),
+  // passing through patches `skip_a` and `skip_b` (the ends' own).
   float transmission(Vec3 from, Vec3 to, uint32_t skip_a, uint32_t skip_b, uint64_t& rays) const;
   // A uniform point on node `e`.
   Vec3 point_on(const RadiosityNode& e, Rng& rng) const {
@@ -321,28 +318,9 @@ Status Gatherer::open() {
 }
 
 float Gatherer::transmission(Vec3 from, Vec3 to, uint32_t skip_a, uint32_t skip_b, uint64_t& rays) const {
-  Ray ray;
-  ray.origin = from;
-  ray.dir = to - from;
-  const float len = length(ray.dir);
-  if (!(len > 0)) return 1;
-  ray.tmin = 0;
-  ray.tmax = 1.0f - 1e-4f;
-  const float step = 1e-5f * sol_.scale_ / len;
-  float t = 1;
-  for (int k = 0; k < kMaxCrossings; ++k) {
-    ++rays;
-    const Hit hit = sol_.patch_rays_->intersect(ray);
-    if (!hit.valid()) return t;
-    const uint32_t p = sol_.prim_patch_[hit.prim_id];
-    if (p != skip_a && p != skip_b) {
-      if (nodes_[p].texture < 0) return 0;
-      t *= sol_.transparency_at(p, sol_.hit_uv(hit, ray), ray.dir);
-      if (t < 1e-6f) return 0;
-    }
-    ray.tmin = hit.t + step;
-  }
-  return 0;
+  bool crossed = false;
+  return sol_.transmission(from, to, [&](uint32_t root) { return root == skip_a || root == skip_b; }, true, crossed,
+                           rays);
 }
 
 const LeafGather& Gatherer::gathered(uint32_t id, Counters& counters) const {

@@ -96,9 +96,6 @@ Vec2 root_uv(const Node& root, const Hit& hit, bool second, Vec3 point) {
 // Links between elements whose depths sum to less than this are refined on their
 // unoccluded transfer when no visibility ray gets through.
 constexpr int kCoarseDepth = 4;
-// Surfaces a visibility ray may pass through (textured patches, a cluster's own
-// patches) before it counts as blocked.
-constexpr int kMaxCrossings = 64;
 // Cluster links whose endpoints' tree depths sum to less than this are refined,
 // not dropped, when no visibility ray gets through.
 constexpr int kCoarseClusterDepth = 8;
@@ -206,41 +203,17 @@ class RadiositySolver {
     links.resize(nodes_.size());
   }
 
-  // How much of the light travelling from `from` to `to` (world points) arrives:
-  // 0 past a plain patch, the product of the transparencies of the textured
-  // patches crossed otherwise.
+  // How much of the light travelling from `from` to `to` arrives
+  // (RadiositySolution::transmission), passing through nothing or through the
+  // patches `skip(root)` names (a cluster's own, whose occlusion its z-buffer
+  // already counts); `any_skip`: whether there may be any.
   float transmission(Vec3 from, Vec3 to, bool& crossed) const {
     return transmission(from, to, crossed, [](uint32_t) { return false; }, false);
   }
-
-  // The same, passing through the patches `skip(root)` names (a cluster's own,
-  // whose occlusion its z-buffer already counts); `any_skip`: whether there may be any.
   template <typename Skip>
   float transmission(Vec3 from, Vec3 to, bool& crossed, const Skip& skip, bool any_skip) const {
-    Ray ray;
-    ray.origin = from;
-    ray.dir = to - from;
-    ray.tmin = 0;
-    ray.tmax = 1.0f;
-    const bool textured = sol_.textures_ && !sol_.textures_->list.empty();
-    if (!textured && !any_skip) return sol_.patch_rays_->occluded(ray) ? 0.0f : 1.0f;
-    const float step = 1e-5f * sol_.scale_ / std::max(length(ray.dir), 1e-30f);
-    float t = 1.0f;
-    for (int k = 0; k < kMaxCrossings; ++k) {
-      const Hit hit = sol_.patch_rays_->intersect(ray);
-      if (!hit.valid()) return t;
-      const uint32_t root = sol_.prim_patch_[hit.prim_id];
-      const Node& node = nodes_[root];
-      if (!skip(root)) {
-        if (node.texture < 0) return 0.0f;
-        crossed = true;
-        t *= sol_.transparency_at(root, sol_.hit_uv(hit, ray), ray.dir);
-        if (!(t > 1e-6f)) return 0.0f;
-      }
-      ray.tmin = hit.t + step + 1e-6f * hit.t;
-      if (ray.tmin >= ray.tmax) return t;
-    }
-    return t;
+    uint64_t queries = 0;
+    return sol_.transmission(from, to, skip, any_skip, crossed, queries);
   }
 
   Vec3 centroid(const Node& n) const {

@@ -169,6 +169,15 @@ class RadiositySolution {
   // Transparency of textured initial patch `patch` at (u, v) (finest cell) for
   // light arriving from `toward_light` (world; its side picks the table).
   float transparency_at(uint32_t patch, Vec2 uv, Vec3 toward_light) const;
+  // How much of the light travelling from `to` to `from` (world points)
+  // arrives: 0 past a plain patch, times the transparency of every textured
+  // patch crossed (finest cell, in the crossing direction); the initial
+  // patches `skip(root)` names are passed through (`any_skip`: whether it may
+  // name any; without textures or skips one occlusion query answers). Sets
+  // `crossed` when a textured patch attenuated the ray; counts Embree queries
+  // in `queries`. Defined in renderer/radiosity_internal.h.
+  template <typename Skip>
+  float transmission(Vec3 from, Vec3 to, const Skip& skip, bool any_skip, bool& crossed, uint64_t& queries) const;
   std::vector<Node> nodes_;
   std::vector<Rgb> radiance_;   // per node, at Node::offset: side 0 bins, then side 1 bins
   size_t patch_count_ = 0;

@@ -70,5 +70,40 @@ inline Vec3 to_local(const RadiosityNode& n, Vec3 d) {
   return {dot(d, n.tangent), dot(d, bitangent), dot(d, n.normal)};
 }
 
+// Surfaces a visibility ray may meet (textured patches, skipped patches) before
+// it stops looking further (RadiositySolution::transmission).
+inline constexpr int kMaxPassThrough = 64;
+
+template <typename Skip>
+float RadiositySolution::transmission(Vec3 from, Vec3 to, const Skip& skip, bool any_skip, bool& crossed,
+                                      uint64_t& queries) const {
+  Ray ray;
+  ray.origin = from;
+  ray.dir = to - from;
+  ray.tmin = 0;
+  ray.tmax = 1.0f;
+  const bool textured = textures_ && !textures_->list.empty();
+  if (!textured && !any_skip) {
+    ++queries;
+    return patch_rays_->occluded(ray) ? 0.0f : 1.0f;
+  }
+  const float step = 1e-5f * scale_ / std::max(length(ray.dir), 1e-30f);
+  float t = 1.0f;
+  for (int k = 0; k < kMaxPassThrough; ++k) {
+    ++queries;
+    const Hit hit = patch_rays_->intersect(ray);
+    if (!hit.valid()) return t;
+    const uint32_t root = prim_patch_[hit.prim_id];
+    if (!skip(root)) {
+      if (nodes_[root].texture < 0) return 0.0f;
+      crossed = true;
+      t *= transparency_at(root, hit_uv(hit, ray), ray.dir);
+      if (!(t > 1e-6f)) return 0.0f;
+    }
+    ray.tmin = hit.t + step + 1e-6f * hit.t;
+    if (ray.tmin >= ray.tmax) return t;
+  }
+  return t;
+}
 
 }  // namespace loom::render
