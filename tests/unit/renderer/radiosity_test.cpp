@@ -22,12 +22,7 @@ using test::parse_or_die;
 
 using test::furnace_scene;
 
-RadiositySolution solve_or_die(const Scene& scene, const RadiosityOptions& options) {
-  Stats stats;
-  auto sol = solve_radiosity(scene, options, stats);
-  EXPECT_TRUE(sol.is_ok()) << sol.message();
-  return std::move(sol).value();
-}
+using test::solve_or_die;
 
 // Every patch of a converged furnace: front radiance `expected` within 1% per
 // channel, nothing on the back (the outside sees no light).

@@ -159,12 +159,7 @@ std::string pack_entry(const std::string& name, const fs::path& pack) {
   return fmt::format(R"("{}": {{"pack": "{}"}})", name, pack.string());
 }
 
-RadiositySolution solve_or_die(const Scene& scene, const RadiosityOptions& options) {
-  Stats stats;
-  auto sol = solve_radiosity(scene, options, stats);
-  EXPECT_TRUE(sol.is_ok()) << sol.message();
-  return sol.is_ok() ? std::move(sol).value() : RadiositySolution{};
-}
+using test::solve_or_die;
 
 RadiosityOptions textured_options() {
   RadiosityOptions o;
