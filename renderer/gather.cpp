@@ -771,11 +771,8 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
                             Stats& stats) {
   const int width = options.width > 0 ? options.width : scene.camera.width;
   const int height = options.height > 0 ? options.height : scene.camera.height;
-  if (options.width < 0 || options.height < 0 || width < 1 || height < 1 || width > kMaxImageSide ||
-      height > kMaxImageSide)
-    return error("image size {}x{} is out of range; expected 1..{} per side", width, height, kMaxImageSide);
-  if (options.spp < 1 || options.spp > kMaxSpp)
-    return error("--spp {} is out of range; expected 1..{}", options.spp, kMaxSpp);
+  LOOM_RETURN_IF_ERROR(
+      check_image_options(options.width, options.height, width, height, options.spp, options.threads));
   if (!(options.eps_gather > 0) || !(options.eps_gather <= 1e6))
     return error("--eps-gather {} is out of range; expected a positive number up to 1e6", options.eps_gather);
   if (options.gather_rays < 1 || options.gather_rays > kMaxGatherRays)
@@ -786,8 +783,6 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
     return error("variance points {} out of range; expected 0..{}", options.variance_points, kMaxVariancePoints);
   if (options.levels < 0 || options.levels > kPackMaxLevels)
     return error("--levels {} is out of range; expected 0 (all) ..{}", options.levels, kPackMaxLevels);
-  if (options.threads < 0 || options.threads > kMaxThreads)
-    return error("--threads {} is out of range; expected 0 (all cores) ..{}", options.threads, kMaxThreads);
   if (solution.patch_count() > options.max_patches)
     return error("the scene has {} initial patches, more than the {} final gathering handles (each leaf gathers "
                  "from every initial patch); render it with --method radiosity or --method path",

@@ -114,16 +114,22 @@ class PathIntegrator {
 
 }  // namespace
 
+Status check_image_options(int requested_width, int requested_height, int width, int height, int spp, int threads) {
+  if (requested_width < 0 || requested_height < 0 || width < 1 || height < 1 || width > kMaxImageSide ||
+      height > kMaxImageSide)
+    return error("image size {}x{} is out of range; expected 1..{} per side", width, height, kMaxImageSide);
+  if (spp < 1 || spp > kMaxSpp) return error("--spp {} is out of range; expected 1..{}", spp, kMaxSpp);
+  if (threads < 0 || threads > kMaxThreads)
+    return error("--threads {} is out of range; expected 0 (all cores) ..{}", threads, kMaxThreads);
+  return Status::ok();
+}
+
 Result<Image> render_path(const RenderScene& scene, const SceneCamera& camera_desc,
                           const PathTracerOptions& options, Stats& stats) {
   const int width = options.width > 0 ? options.width : camera_desc.width;
   const int height = options.height > 0 ? options.height : camera_desc.height;
-  if (width < 1 || height < 1 || width > kMaxImageSide || height > kMaxImageSide)
-    return error("image size {}x{} is out of range; expected 1..{} per side", width, height, kMaxImageSide);
-  if (options.spp < 1 || options.spp > kMaxSpp)
-    return error("--spp {} is out of range; expected 1..{}", options.spp, kMaxSpp);
-  if (options.threads < 0 || options.threads > kMaxThreads)
-    return error("--threads {} is out of range; expected 0 (all cores) ..{}", options.threads, kMaxThreads);
+  LOOM_RETURN_IF_ERROR(
+      check_image_options(options.width, options.height, width, height, options.spp, options.threads));
 
   const PinholeCamera camera(camera_desc, width, height);
   const PathIntegrator integrator(scene, options);

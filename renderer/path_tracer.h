@@ -34,6 +34,11 @@ struct PathTracerOptions {
 inline constexpr int kMaxSpp = 1 << 20;
 inline constexpr int kMaxThreads = 1024;
 
+// The options every image method shares, checked alike: the requested size (0:
+// the camera's; negative refused), the resolved `width` x `height`, sub-pixel
+// samples and threads. The message names the option.
+Status check_image_options(int requested_width, int requested_height, int width, int height, int spp, int threads);
+
 struct PathTracerCounters {
   uint64_t camera_rays = 0;
   uint64_t bounce_rays = 0;
