@@ -350,7 +350,7 @@ const LeafGather& Gatherer::gathered(uint32_t id, Counters& counters) const {
 void Gatherer::element_irradiance(const RadiosityNode& n, uint32_t j, Vec3 p, const Vec3 origin[2], Rng& rng,
                                   Counters& counters, std::array<Rgb, 2>& e, float& ff_most) const {
   const RadiosityNode& em = nodes_[j];
-  const Vec3 centre = (em.corners[0] + em.corners[1] + em.corners[2] + em.corners[3]) * 0.25f;
+  const Vec3 centre = node_centroid(nodes_, em);
   const int rays = std::max(options_.vertex_rays, 1);
   e = {Rgb(0.0f), Rgb(0.0f)};
   for (int side = 0; side < 2; ++side) {
@@ -374,7 +374,7 @@ void Gatherer::element_irradiance(const RadiosityNode& n, uint32_t j, Vec3 p, co
 
 void Gatherer::deposit(const RadiosityNode& n, uint32_t j, Vec3 p, const std::array<Rgb, 2>& e, Rgb* out) const {
   const RadiosityNode& em = nodes_[j];
-  const Vec3 centre = (em.corners[0] + em.corners[1] + em.corners[2] + em.corners[3]) * 0.25f;
+  const Vec3 centre = node_centroid(nodes_, em);
   const HemisphereBins* hb = n.texture >= 0 ? &textures_[size_t(n.texture)].tables->bins : nullptr;
   for (int side = 0; side < 2; ++side) {
     const Rgb& value = e[size_t(side)];
@@ -542,7 +542,7 @@ void Gatherer::add_gathering(const RadiosityNode& node, const HemisphereBins* hb
   const int rays = std::max(options_.gather_rays, 1);
   for (uint32_t j : g.list) {
     const RadiosityNode& em = nodes_[j];
-    const Vec3 centre = (em.corners[0] + em.corners[1] + em.corners[2] + em.corners[3]) * 0.25f;
+    const Vec3 centre = node_centroid(nodes_, em);
     const Vec3 away = x - centre;
     const Rgb l = sol_.radiance_toward(j, dot(away, em.normal) >= 0 ? 0 : 1, normalize(away));
     if (!(l.max_component() > 0)) continue;

@@ -11,6 +11,7 @@
 
 #include "common/bins.h"
 #include "formats/pack.h"
+#include "renderer/quad_map.h"
 #include "renderer/radiosity.h"
 
 namespace loom::render {
@@ -53,6 +54,45 @@ struct RadiosityTextures {
 };
 
 using RadiosityNode = RadiositySolution::Node;
+
+// A mesh triangle (p0, p1, p2) is the degenerate bilinear patch (p0, p1, p2, p2):
+// P(u, v) = p0 + u (1 - v) e1 + v e2, which covers the triangle once, with area
+// density |e1 x e2| (1 - v). Its quadtree cells are trapezoids (triangles in the
+// row at v = 1), planar and convex, so quad_area of their corners is exact.
+// Fraction of a triangle patch's area in the band [va, vb] (of the whole v range).
+inline float triangle_band_fraction(float va, float vb) {
+  const float a = 1 - va, b = 1 - vb;
+  return a * a - b * b;
+}
+
+// Where, and with what share of the node's area, a node's quadrant q ((u, v)
+// order as the children) sits: quadrant centres and 1/4 each on a quad root; on a
+// triangle root the area centroid of the trapezoid in v, and its true area share.
+struct Quadrant {
+  float u, v, weight;
+};
+inline Quadrant quadrant_of(const RadiosityNode& n, int q) {
+  const float h = 0.5f * n.size;
+  const float u = n.u0 + (float(q & 1) + 0.5f) * h;
+  if (!n.triangle) return {u, n.v0 + (float(q >> 1) + 0.5f) * h, 0.25f};
+  const float va = n.v0 + float(q >> 1) * h, vb = va + h;
+  const float a = 1 - va, b = 1 - vb;
+  const float band = a * a - b * b;  // > 0 for h > 0
+  const float v = 1 - (2.0f / 3.0f) * (a * a * a - b * b * b) / band;
+  const float whole = triangle_band_fraction(n.v0, n.v0 + n.size);
+  return {u, std::clamp(v, va, vb), 0.5f * band / whole};
+}
+
+// The area centroid of node `n` (its quadrants' centres weighted by their area
+// shares), `nodes` the solution's nodes (for its root's corners).
+inline Vec3 node_centroid(const std::vector<RadiosityNode>& nodes, const RadiosityNode& n) {
+  Vec3 c;
+  for (int q = 0; q < 4; ++q) {
+    const Quadrant qd = quadrant_of(n, q);
+    c += bilerp(nodes[n.root].corners, qd.u, qd.v) * qd.weight;
+  }
+  return c;
+}
 
 // A uniform point (by area) of node `n` in its root's (u, v), from two uniforms.
 inline Vec2 uniform_uv(const RadiosityNode& n, float r1, float r2) {

@@ -319,9 +319,9 @@ TEST(GatherPlain, FurnaceIsEmissionOverOneMinusAlbedo) {
 
 // The grey room with a box, gathered from a fine solution (eps 1e-4) against
 // the path tracer (1024 spp). Bounds: the relative MSE after the reference's
-// own noise below 0.005 (measured 0.0009) and below the radiosity preview's of
+// own noise below 0.005 (measured 0.0003) and below the radiosity preview's of
 // the same solution (measured 0.0035: the gather traces what the preview
-// interpolates); the image mean within 5% (measured 3.1% low: the solution's own
+// interpolates); the image mean within 5% (measured 1.8% low: the solution's own
 // deficit is 3.0% (its preview's mean; 2.2% at eps 2e-5); before the fix that
 // GatherPlain.ElementAcrossTheReceiversPlane holds, the directly lit box top was
 // ~10% dark at eps_gather 0.1 and the mean 3.6% low). With the walls black
