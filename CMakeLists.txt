@@ -19,26 +19,46 @@ if(LOOM_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
   set(CMAKE_CXX_COMPILER_LAUNCHER ${LOOM_CCACHE})
 endif()
 
-option(LOOM_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+# Sanitizers (CMakePresets.json: asan, tsan; tools/sanitize runs the suite under one):
+#   LOOM_SANITIZE=address  AddressSanitizer + UndefinedBehaviorSanitizer (ON means address)
+#   LOOM_SANITIZE=thread   ThreadSanitizer
+set(LOOM_SANITIZE "" CACHE STRING "Sanitizers for Loom's own targets: address (ASan+UBSan), thread (TSan), or empty")
 option(LOOM_BUILD_BENCHMARKS "Build the Google Benchmark targets" ON)
+option(LOOM_FUZZ "Build the libFuzzer targets of tests/fuzz (clang; implies LOOM_SANITIZE=address)" OFF)
+if(LOOM_SANITIZE STREQUAL "ON")
+  set(LOOM_SANITIZE address)
+elseif(LOOM_SANITIZE STREQUAL "OFF")
+  set(LOOM_SANITIZE "")
+endif()
+if(LOOM_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "LOOM_FUZZ needs clang: configure with CXX=clang++ (cmake --preset asan, tools/fuzz)")
+  endif()
+  if(LOOM_SANITIZE STREQUAL "")
+    set(LOOM_SANITIZE address)
+  elseif(NOT LOOM_SANITIZE STREQUAL "address")
+    message(FATAL_ERROR "LOOM_FUZZ runs under AddressSanitizer; it cannot be combined with LOOM_SANITIZE=${LOOM_SANITIZE}")
+  endif()
+endif()
 
 # Project-wide warnings, applied to Loom's own targets only (see loom_target_defaults).
 add_library(loom_warnings INTERFACE)
 target_compile_options(loom_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
   -Wnon-virtual-dtor -Wcast-align -Wunused -Woverloaded-virtual -Wnull-dereference
   -Wdouble-promotion -Wformat=2 -Wimplicit-fallthrough)
-if(LOOM_SANITIZE)
-  target_compile_options(loom_warnings INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
+if(LOOM_SANITIZE STREQUAL "address")
+  target_compile_options(loom_warnings INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer
+    -fno-sanitize-recover=all)
   target_link_options(loom_warnings INTERFACE -fsanitize=address,undefined)
+elseif(LOOM_SANITIZE STREQUAL "thread")
+  target_compile_options(loom_warnings INTERFACE -fsanitize=thread -fno-omit-frame-pointer)
+  target_link_options(loom_warnings INTERFACE -fsanitize=thread)
+elseif(NOT LOOM_SANITIZE STREQUAL "")
+  message(FATAL_ERROR "LOOM_SANITIZE must be address, thread or empty, not '${LOOM_SANITIZE}'")
 endif()
-
-option(LOOM_FUZZ "Build the libFuzzer targets of tests/fuzz (clang only; instruments every Loom target)" OFF)
 if(LOOM_FUZZ)
-  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
-    message(FATAL_ERROR "LOOM_FUZZ needs clang: configure with CXX=clang++ (tools/fuzz does)")
-  endif()
-  target_compile_options(loom_warnings INTERFACE -fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
-  target_link_options(loom_warnings INTERFACE -fsanitize=address,undefined)
+  # Coverage instrumentation everywhere; only the fuzz_* executables link libFuzzer's main.
+  target_compile_options(loom_warnings INTERFACE -fsanitize=fuzzer-no-link)
 endif()
 
 include(cmake/dependencies.cmake)
