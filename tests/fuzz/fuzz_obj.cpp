@@ -3,7 +3,7 @@
 #include "tests/fuzz/fuzz_input.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
-  auto mesh = loom::load_mesh(loom::fuzz::write_input(data, size, ".obj"));
+  auto mesh = loom::load_mesh(loom::fuzz::write_input(data, size, "input.obj"));
   if (mesh) (void)mesh->triangle_count();
   return 0;
 }

@@ -4,6 +4,15 @@
 // the micro-geometry), touching their first and last elements; describe()
 // prints the lot. Anything but a clean refusal or a clean read is a bug.
 //
+// Packs are sealed by checksums (the header's, and one per blob in the header),
+// so almost every random mutation is refused at the first check. Under
+// libFuzzer a custom mutator therefore re-seals each mutant: it mutates, fixes
+// the header checksum, and when the header then opens, recomputes every blob's
+// checksum and re-encodes the header, so that a changed number in the header or
+// a changed byte in a blob reaches the structural and content checks and the
+// views behind them. Half the mutants are left unsealed, for the checksums' own
+// paths.
+//
 // LOOM_FUZZ_WRITE_SEED=DIR: write a small valid pack (a flat tile, 2 bins,
 // 2 levels) into DIR as a seed and exit.
 #include <cstdlib>
@@ -11,7 +20,10 @@
 #include <span>
 #include <vector>
 
+#include <cstring>
+
 #include "formats/pack.h"
+#include "formats/pack_layout.h"
 #include "tests/fuzz/fuzz_input.h"
 
 namespace {
@@ -59,7 +71,40 @@ void write_seed(const std::filesystem::path& dir) {
 
 volatile float sink = 0;
 
+#ifdef LOOM_LIBFUZZER
+// Re-seals `data` (see the top of the file); leaves it unchanged when its
+// header does not open or re-encodes to a different size.
+void reseal_everything(uint8_t* data, size_t size) {
+  const std::span<std::byte> file(reinterpret_cast<std::byte*>(data), size);
+  if (size < kPackPreambleSize) return;
+  pack_detail::reseal(file);
+  const pack_detail::Preamble pre = pack_detail::decode_preamble(file.first<kPackPreambleSize>());
+  const std::string path = loom::fuzz::write_input(data, size, "mutant.btfpack");
+  PackOpenOptions trust;
+  trust.trust_checksums = true;
+  auto pack = PackReader::open(path, trust);
+  if (!pack) return;
+  pack_detail::PackLayout layout = pack_detail::layout_of(*pack);
+  for (PackBlobInfo& b : layout.blobs)
+    if (b.offset <= size && b.size <= size - b.offset)
+      b.checksum = pack_detail::checksum(file.subspan(b.offset, b.size));
+  const std::vector<std::byte> prefix = pack_detail::encode_prefix(layout);
+  if (prefix.size() > size || pre.header_offset + pre.header_size != prefix.size()) return;
+  std::memcpy(data, prefix.data(), prefix.size());
+}
+#endif
+
 }  // namespace
+
+#ifdef LOOM_LIBFUZZER
+extern "C" size_t LLVMFuzzerMutate(uint8_t* data, size_t size, size_t max_size);
+
+extern "C" size_t LLVMFuzzerCustomMutator(uint8_t* data, size_t size, size_t max_size, unsigned int seed) {
+  size = LLVMFuzzerMutate(data, size, max_size);
+  if (seed % 2 == 0) reseal_everything(data, size);
+  return size;
+}
+#endif
 
 extern "C" int LLVMFuzzerInitialize(int*, char***) {
   if (const char* dir = std::getenv("LOOM_FUZZ_WRITE_SEED")) write_seed(dir);
@@ -67,7 +112,7 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
 }
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
-  const std::string path = loom::fuzz::write_input(data, size, ".btfpack");
+  const std::string path = loom::fuzz::write_input(data, size, "input.btfpack");
   auto pack = PackReader::open(path);
   if (!pack) return 0;
   (void)describe(*pack);
