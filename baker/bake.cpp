@@ -10,6 +10,7 @@
 #include "baker/periodic_tracer.h"
 #include "baker/shadow_maps.h"
 #include "common/bins.h"
+#include "common/interrupt.h"
 #include "common/progress.h"
 #include "formats/pack.h"
 
@@ -87,6 +88,7 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
 
   auto scene = PeriodicScene::build(sample);
   if (!scene) return error("{}: {}", source, scene.message());
+  if (interrupted()) return interrupted_status();  // at every phase's end at the latest
 
   // 2. BRDF / BTDF / transparency pyramids.
   phase.reset();
@@ -103,6 +105,7 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   auto tables = bake_bsdf(*scene, gonio);
   gonio_progress->finish();
   if (!tables) return error("{}: {}", source, tables.message());
+  if (interrupted()) return interrupted_status();
   const double gonio_s = phase.seconds();
   stats.set("time/bsdf_s", gonio_s);
   stats.set("rays/bsdf", tables->rays);
@@ -118,6 +121,7 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   auto shadows = bake_shadow_maps(*scene, shadow);
   shadow_progress->finish();
   if (!shadows) return error("{}: {}", source, shadows.message());
+  if (interrupted()) return interrupted_status();
   stats.set("time/shadow_maps_s", phase.seconds());
   stats.set("rays/shadow_maps", shadows->rays);
 
@@ -135,6 +139,7 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   auto inter = bake_interreflection(*scene, fi);
   fi_progress->finish();
   if (!inter) return error("{}: {}", source, inter.message());
+  if (interrupted()) return interrupted_status();
   stats.set("time/interreflection_s", phase.seconds());
   stats.set("rays/interreflection", inter->rays);
 

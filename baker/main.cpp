@@ -11,13 +11,22 @@
 #include <nlohmann/json.hpp>
 
 #include "baker/bake.h"
+#include "common/interrupt.h"
 #include "common/stats.h"
 
 namespace {
 
 using loom::bake::BakeOptions;
 
+// The outputs asked for, in the order they are written; after a stop (SIGINT,
+// SIGTERM) main says which are in place.
+std::vector<std::string> g_written, g_pending;
+
 int fail(const std::string& message) {
+  if (loom::interrupted()) {
+    std::fprintf(stderr, "loom-bake: %s\n", loom::interrupted_message(g_written, g_pending).c_str());
+    return loom::interrupted_exit_code();
+  }
   std::fprintf(stderr, "loom-bake: %s\n", message.c_str());
   return 1;
 }
@@ -119,10 +128,20 @@ int main(int argc, char** argv) {
     opt.prepare.z_max = z_range[1];
   }
 
+  loom::install_interrupt_handlers();
+  g_pending = {output};
+  if (!stats_path.empty()) g_pending.push_back(stats_path);
   loom::Stats stats;
   if (loom::Status s = loom::bake::bake(sample, output, opt, stats); !s) return fail(s.message());
-  if (!stats_path.empty())
+  g_written = {output};
+  std::erase(g_pending, output);
+  if (!stats_path.empty()) {
+    if (loom::interrupted()) return fail("");
     if (loom::Status s = stats.write(stats_path); !s) return fail(s.message());
+    g_written.push_back(stats_path);
+    std::erase(g_pending, stats_path);
+  }
+  if (loom::interrupted()) return fail("");
   const auto& j = stats.json();
   std::printf("loom-bake: wrote %s\n", output.c_str());
   std::printf("loom-bake: %d levels, %dx%d bins, %llu micro-patches, %.2f s, %.1f M rays (%.2f M rays/s), peak %.0f MiB\n",

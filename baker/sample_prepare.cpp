@@ -58,6 +58,7 @@
 #include "baker/sample.h"
 #include "baker/sample_mesh_ops.h"
 #include "baker/sample_seams.h"
+#include "common/interrupt.h"
 
 namespace loom::bake {
 namespace {
@@ -247,6 +248,7 @@ Result<Sample> prepare_sample(const Mesh& raw, const PrepareOptions& options, co
   detail::ClipStats clip;
   auto clipped_result = detail::clip_to_tile(*oriented, source, &clip);
   if (!clipped_result) return clipped_result.status();
+  if (interrupted()) return interrupted_status();
   Mesh clipped = std::move(clipped_result).value();
   compact(clipped);
   rep.removed_degenerate += clip.removed_degenerate;
@@ -312,6 +314,8 @@ Result<Sample> prepare_sample(const Mesh& raw, const PrepareOptions& options, co
     double edge = edge_length_for(total_area(clipped), target);
     double best_error = std::numeric_limits<double>::infinity();
     for (int pass = 0; pass < kRemeshPasses; ++pass) {
+      // A stop between passes (CGAL's remeshing itself cannot be interrupted).
+      if (interrupted()) return interrupted_status();
       const Mesh refined = detail::refine_boundaries(clipped, tolerance, edge);
       auto remeshed = detail::remesh_isotropic(refined, edge, kRemeshIterations, source);
       if (!remeshed) return remeshed.status();

@@ -1,11 +1,16 @@
 #include "common/atomic_file.h"
 
+#include "common/interrupt.h"
+
 #include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <cerrno>
+#include <cstdlib>
 #include <cstring>
+#include <thread>
 #include <fstream>
 #include <sstream>
 
@@ -22,7 +27,8 @@ Result<AtomicFile> AtomicFile::create(const std::filesystem::path& final_path) {
   // Built piecewise: GCC 12 warns falsely (-Wrestrict) on a chained operator+ here.
   std::string name = ".";
   name += final_path.filename().string();
-  name += ".tmp-XXXXXX";
+  name += kTempInfix;
+  name += "XXXXXX";
   std::string pattern = (dir / name).string();
   const int fd = ::mkstemp(pattern.data());
   if (fd < 0)
@@ -79,8 +85,30 @@ Status AtomicFile::write(std::string_view text) {
   return write(std::as_bytes(std::span<const char>(text.data(), text.size())));
 }
 
+// The test hook (see the header): a kill or a stop while the temporary file
+// holds half of what it would.
+Status AtomicFile::stall_for_test() {
+  std::fflush(file_);
+  std::error_code ec;
+  const auto size = std::filesystem::file_size(temp_path_, ec);
+  const auto half = ec ? 0 : size / 2;
+  if (::ftruncate(::fileno(file_), off_t(half)) != 0)
+    return error("{}: test stall: cannot cut the temporary file", final_path_.string());
+  std::fprintf(stderr, "stalled mid-write: %s holds %llu of %llu bytes of %s\n", temp_path_.c_str(),
+               static_cast<unsigned long long>(half), static_cast<unsigned long long>(size), final_path_.c_str());
+  std::fflush(stderr);
+  for (int waited_ms = 0; waited_ms < 60000; waited_ms += 5) {
+    if (interrupted()) return interrupted_status();
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  return error("{}: test stall (LOOM_TEST_STALL_WRITE) timed out", final_path_.string());
+}
+
 Status AtomicFile::commit() {
   if (committed_) return Status::ok();
+  if (const char* stall = std::getenv("LOOM_TEST_STALL_WRITE");
+      stall && *stall && file_ && final_path_.filename().string().find(stall) != std::string::npos)
+    return stall_for_test();
   if (file_) {
     const bool flushed = std::fflush(file_) == 0 && ::fsync(::fileno(file_)) == 0;
     const bool closed = std::fclose(file_) == 0;

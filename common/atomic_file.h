@@ -4,6 +4,16 @@
 // the same folder and is renamed over the final name only once complete, so a
 // crash or a kill never leaves a half-written file under the final name, and a
 // previous good file stays intact until the new one replaces it.
+//
+// The temporary file is `.NAME.tmp-XXXXXX` (a dot, the final name, a random
+// suffix) in the final file's folder: hidden, never matching the final name or
+// its extension. A SIGKILL or a power loss can leave one behind; nothing reads it
+// and it is safe to delete (see docs/crash-safety.md).
+//
+// Test hook: when LOOM_TEST_STALL_WRITE is set and the final file name contains
+// its value, commit() cuts the temporary file to half its bytes, says
+// "stalled mid-write: ..." on stderr, and waits (at most 60 s) to be killed or
+// interrupted; it never commits. The crash-safety tests kill a program there.
 #pragma once
 
 #include <cstdio>
@@ -40,9 +50,14 @@ class AtomicFile {
   // Flushes, fsyncs and renames the temporary file over the final path.
   Status commit();
 
+  // The prefix and infix of every temporary file name: `.` + final name +
+  // kTempInfix + 6 random characters.
+  static constexpr const char* kTempInfix = ".tmp-";
+
  private:
   AtomicFile() = default;
   void discard();
+  Status stall_for_test();
   std::filesystem::path final_path_;
   std::filesystem::path temp_path_;
   std::FILE* file_ = nullptr;

@@ -48,6 +48,21 @@ Status interrupted_status() {
   return Status::error(s == SIGTERM ? "interrupted by SIGTERM" : "interrupted by SIGINT");
 }
 
+namespace {
+std::string joined(const std::vector<std::string>& names) {
+  std::string out;
+  for (const std::string& n : names) out += (out.empty() ? "" : ", ") + n;
+  return out;
+}
+}  // namespace
+
+std::string interrupted_message(const std::vector<std::string>& written, const std::vector<std::string>& not_written) {
+  std::string message = interrupted_status().message();
+  if (!written.empty()) message += " after writing " + joined(written);
+  if (!not_written.empty()) message += "; nothing written to " + joined(not_written);
+  return message;
+}
+
 int interrupted_exit_code() {
   const int s = interrupt_signal();
   return 128 + (s != 0 ? s : SIGINT);

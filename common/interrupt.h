@@ -8,6 +8,9 @@
 // process at once (exit status 128 + signal), for a stop that is stuck.
 #pragma once
 
+#include <string>
+#include <vector>
+
 #include "common/status.h"
 
 namespace loom {
@@ -32,5 +35,10 @@ Status interrupted_status();
 
 // The exit status a program returns after a stop: 128 + the signal (130 for SIGINT).
 int interrupted_exit_code();
+
+// What a program prints after a stop: "interrupted by SIGINT; nothing written to
+// OUT.exr, OUT.png" or, when some outputs were already in place,
+// "interrupted by SIGINT after writing OUT.exr; nothing written to OUT.png".
+std::string interrupted_message(const std::vector<std::string>& written, const std::vector<std::string>& not_written);
 
 }  // namespace loom

@@ -1,8 +1,13 @@
 #include "renderer/explicit_scene.h"
 
-#include <cmath>
-#include <map>
+#include <sys/stat.h>
 
+#include <cmath>
+#include <cstdint>
+#include <map>
+#include <utility>
+
+#include "common/interrupt.h"
 #include "formats/pack.h"
 #include "renderer/quad_map.h"
 
@@ -71,7 +76,10 @@ Result<Mesh> build_explicit_mesh(const Scene& scene) {
     mat.emission = m.emission;
     out.materials.push_back(mat);
   }
-  std::map<int, MicroGeometry> micro;  // by texture index, read once however often it is used
+  // By pack file (device, inode), read once however many textures name it and
+  // however often they are used; a texture whose file cannot be stat'ed is read
+  // on its own (keyed by its index).
+  std::map<std::pair<uint64_t, uint64_t>, MicroGeometry> micro;
   for (const SceneObject& obj : scene.objects) {
     if (obj.type == ObjectType::kMesh) {
       auto mesh = load_mesh(obj.file);
@@ -88,11 +96,16 @@ Result<Mesh> build_explicit_mesh(const Scene& scene) {
       append_triangle(out, v[0], v[1], v[2], uint32_t(obj.material));
       append_triangle(out, v[0], v[2], v[3], uint32_t(obj.material));
     } else {
-      auto it = micro.find(obj.texture);
+      struct stat file = {};
+      const std::pair<uint64_t, uint64_t> key =
+          ::stat(scene.textures[size_t(obj.texture)].pack.c_str(), &file) == 0
+              ? std::pair<uint64_t, uint64_t>{uint64_t(file.st_dev), uint64_t(file.st_ino)}
+              : std::pair<uint64_t, uint64_t>{~uint64_t(0), uint64_t(obj.texture)};
+      auto it = micro.find(key);
       if (it == micro.end()) {
         auto g = read_micro_geometry(scene.textures[size_t(obj.texture)], out);
         if (!g) return error("{}: {}: {}", source, obj.location, g.message());
-        it = micro.emplace(obj.texture, std::move(g).value()).first;
+        it = micro.emplace(key, std::move(g).value()).first;
       }
       const MicroGeometry& g = it->second;
       const size_t tiles = size_t(obj.repeat_m) * size_t(obj.repeat_n);
@@ -103,7 +116,8 @@ Result<Mesh> build_explicit_mesh(const Scene& scene) {
       const Vec3 normal = normalize(cross(q[1] - q[0], q[3] - q[0]));
       const float tile_size = std::sqrt(length(q[1] - q[0]) / float(obj.repeat_m) * length(q[3] - q[0]) / float(obj.repeat_n));
       std::vector<Vec3> placed(g.vertices.size());
-      for (int j = 0; j < obj.repeat_n; ++j)
+      for (int j = 0; j < obj.repeat_n; ++j) {
+        if (interrupted()) return interrupted_status();  // a row of tiles at a time
         for (int i = 0; i < obj.repeat_m; ++i) {
           for (size_t k = 0; k < g.vertices.size(); ++k) {
             const Vec3 t = g.vertices[k];
@@ -114,6 +128,7 @@ Result<Mesh> build_explicit_mesh(const Scene& scene) {
             append_triangle(out, placed[g.triangles[f]], placed[g.triangles[f + 1]], placed[g.triangles[f + 2]],
                             g.materials[f / 3]);
         }
+      }
     }
   }
   return out;

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <map>
 #include <memory>
 #include <numeric>
 #include <optional>
@@ -16,6 +17,7 @@
 #include <tbb/task_arena.h>
 
 #include "common/bins.h"
+#include "common/interrupt.h"
 #include "common/periodic_tracer.h"
 #include "common/progress.h"
 #include "common/rng.h"
@@ -125,7 +127,7 @@ struct GatherTexture {
   const RadiosityTexture* tables = nullptr;
   std::string name;
   int levels = 1;  // levels used (from the top)
-  std::optional<PeriodicTracer> micro;
+  std::shared_ptr<const PeriodicTracer> micro;  // shared by the textures of one pack
   ShadowMapView shadows;
   InterreflectionView interreflection;
   std::vector<Rgb> reflectance, transmittance;  // per micro-triangle
@@ -148,6 +150,7 @@ class Gatherer {
   Gatherer& operator=(const Gatherer&) = delete;
 
   Status open();
+  size_t tracer_count() const { return tracer_count_; }
   size_t max_bins() const { return max_bins_; }
   size_t texture_count() const { return textures_.size(); }
   const GatherTexture& texture(size_t i) const { return textures_[i]; }
@@ -221,6 +224,7 @@ class Gatherer {
   std::vector<float> spread_;            // per node: its children's spread of radiance
   float floor_irradiance_ = 0;           // the smallest reference irradiance of a leaf
   size_t max_bins_ = 1;
+  size_t tracer_count_ = 0;  // distinct micro-geometry tracers (one per pack file)
   std::unique_ptr<std::atomic<LeafGather*>[]> cache_;
   mutable std::atomic<uint64_t> leaves_built_{0}, cache_bytes_{0}, list_total_{0}, list_max_{0},
       elements_total_{0}, build_ns_{0}, cells_total_{0};
@@ -228,6 +232,7 @@ class Gatherer {
 
 Status Gatherer::open() {
   const auto& list = sol_.textures_->list;
+  std::map<const RadiosityTexture*, std::shared_ptr<const PeriodicTracer>> tracers;
   textures_.resize(scene_.textures.size());
   for (size_t i = 0; i < list.size() && i < textures_.size(); ++i) {
     if (!list[i]) continue;
@@ -271,9 +276,15 @@ Status Gatherer::open() {
     std::vector<Vec3> positions;
     for (size_t k = 0; k + 2 < vertices->size(); k += 3)
       positions.emplace_back((*vertices)[k], (*vertices)[k + 1], (*vertices)[k + 2]);
-    auto tracer = PeriodicTracer::build(positions, *triangles, h.z_min, h.z_max);
-    if (!tracer) return error("{}: {}", pack.path().string(), tracer.message());
-    t.micro.emplace(std::move(tracer).value());
+    // Textures naming one pack share its mapping (the solver's) and its tracer.
+    std::shared_ptr<const PeriodicTracer>& shared = tracers[t.tables];
+    if (!shared) {
+      auto tracer = PeriodicTracer::build(positions, *triangles, h.z_min, h.z_max);
+      if (!tracer) return error("{}: {}", pack.path().string(), tracer.message());
+      shared = std::make_shared<const PeriodicTracer>(std::move(tracer).value());
+      ++tracer_count_;
+    }
+    t.micro = shared;
     t.shadows = *shadows;
     t.interreflection = *interreflection;
     // Index ranges were checked with the checksums (the pack was verified at open).
@@ -819,14 +830,16 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
     tbb::parallel_for(tbb::blocked_range<int>(0, tile_count), [&](const tbb::blocked_range<int>& range) {
       enable_flush_denormals();
       Scratch& scratch = scratch_of.local();
-      for (int tile = range.begin(); tile != range.end(); ++tile) {
+      for (int tile = range.begin(); tile != range.end() && !interrupted(); ++tile) {
         const int x0 = (tile % tiles_x) * kTileSize, y0 = (tile / tiles_x) * kTileSize;
         const int x1 = std::min(x0 + kTileSize, width), y1 = std::min(y0 + kTileSize, height);
-        for (int y = y0; y < y1; ++y)
+        // A stop is polled per pixel row (one relaxed load), then the rest is skipped.
+        for (int y = y0; y < y1 && !interrupted(); ++y)
           for (int x = x0; x < x1; ++x) {
             Rng rng(options.seed, uint64_t(y) * uint64_t(width) + uint64_t(x));
             Rgb sum(0.0f);
             for (int s = 0; s < options.spp; ++s) {
+              if ((s & 255) == 255 && interrupted()) break;  // a pixel of very many samples
               // Stratified on a grid when spp is a square, independent otherwise.
               float jx = rng.uniform(), jy = rng.uniform();
               if (square) {
@@ -845,6 +858,7 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
     });
   });
   progress.finish();
+  if (interrupted()) return interrupted_status();
   const double seconds = timer.seconds();
 
   Counters total;
@@ -883,6 +897,7 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
   stats.set("gather/elements/mean", built ? double(gatherer.elements_total()) / double(built) : 0.0);
   stats.set("gather/cells/mean", built ? double(gatherer.cells_total()) / double(built) : 0.0);
   stats.set("memory/gather/cache_bytes", gatherer.cache_bytes());
+  stats.set("memory/gather/micro_tracers", gatherer.tracer_count());
   for (size_t t = 0; t < use.size(); ++t) {
     const GatherTexture& tx = gatherer.texture(t);
     if (!tx.tables || use[t].samples == 0) continue;
@@ -900,7 +915,7 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
     const int finest_level = int(std::ceil(std::log2(1.0 / std::max(double(use[t].finest), 1e-12))));
     stats.set(key + "levels_used", needed);
     stats.set(key + "levels_needed", tx.micro ? std::max(needed, 1) : std::clamp(finest_level + 1, 1, kPackMaxLevels));
-    stats.set(key + "virtual_ray_tracing", tx.micro.has_value());
+    stats.set(key + "virtual_ray_tracing", tx.micro != nullptr);
   }
   return image;
 }

@@ -2,11 +2,13 @@
 #include <cstdio>
 #include <filesystem>
 #include <string>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
 
 #include "common/image.h"
+#include "common/interrupt.h"
 #include "common/stats.h"
 #include "formats/pack.h"
 #include "formats/scene.h"
@@ -45,9 +47,27 @@ struct Options {
   bool quiet = false;
 };
 
+// The outputs asked for, in the order they are written; after a stop (SIGINT,
+// SIGTERM) main says which are in place.
+std::vector<std::string> g_written, g_pending;
+
 int fail(const std::string& message) {
+  if (loom::interrupted()) {
+    std::fprintf(stderr, "loom-render: %s\n", loom::interrupted_message(g_written, g_pending).c_str());
+    return loom::interrupted_exit_code();
+  }
   std::fprintf(stderr, "loom-render: %s\n", message.c_str());
   return 1;
+}
+
+// Writes output `name` unless a stop came first.
+template <typename Write>
+loom::Status write_output(const std::string& name, Write&& write) {
+  if (loom::interrupted()) return loom::interrupted_status();
+  LOOM_RETURN_IF_ERROR(write());
+  g_written.push_back(name);
+  std::erase(g_pending, name);
+  return loom::Status::ok();
 }
 
 int run(const Options& opt) {
@@ -55,6 +75,8 @@ int run(const Options& opt) {
   Stats stats;
   const Timer total;
   Timer phase;
+  for (const std::string* name : {&opt.export_explicit, &opt.output, &opt.preview, &opt.stats})
+    if (!name->empty()) g_pending.push_back(*name);
   auto scene = load_scene(opt.scene);
   if (!scene) return fail(scene.message());
   stats.set("time/load_s", phase.seconds());
@@ -62,7 +84,8 @@ int run(const Options& opt) {
   if (!opt.export_explicit.empty()) {
     auto mesh = render::build_explicit_mesh(*scene);
     if (!mesh) return fail(mesh.message());
-    if (Status s = write_obj(opt.export_explicit, *mesh); !s) return fail(s.message());
+    if (Status s = write_output(opt.export_explicit, [&] { return write_obj(opt.export_explicit, *mesh); }); !s)
+      return fail(s.message());
     std::printf("loom-render: wrote the explicit scene (%zu triangles, %zu materials) to %s\n", mesh->triangle_count(),
                 mesh->materials.size(), opt.export_explicit.c_str());
     if (opt.output.empty()) return 0;
@@ -131,10 +154,14 @@ int run(const Options& opt) {
   }
 
   phase.reset();
-  if (Status s = write_exr(opt.output, *image, opt.half ? ExrPixelType::kHalf : ExrPixelType::kFloat); !s)
+  if (Status s = write_output(opt.output, [&] {
+        return write_exr(opt.output, *image, opt.half ? ExrPixelType::kHalf : ExrPixelType::kFloat);
+      });
+      !s)
     return fail(s.message());
   if (!opt.preview.empty())
-    if (Status s = write_png(opt.preview, *image, opt.exposure); !s) return fail(s.message());
+    if (Status s = write_output(opt.preview, [&] { return write_png(opt.preview, *image, opt.exposure); }); !s)
+      return fail(s.message());
   stats.set("time/write_s", phase.seconds());
   stats.set("time/total_s", total.seconds());
   stats.set("method", opt.method);
@@ -150,7 +177,7 @@ int run(const Options& opt) {
     stats.set("image/mean", {sum[0] / n, sum[1] / n, sum[2] / n});
   }
   if (!opt.stats.empty())
-    if (Status s = stats.write(opt.stats); !s) return fail(s.message());
+    if (Status s = write_output(opt.stats, [&] { return stats.write(opt.stats); }); !s) return fail(s.message());
 
   std::printf("loom-render: wrote %s%s%s\n", opt.output.c_str(), opt.preview.empty() ? "" : " and ",
               opt.preview.c_str());
@@ -233,5 +260,7 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   }
-  return run(opt);
+  loom::install_interrupt_handlers();
+  const int code = run(opt);
+  return code == 0 && loom::interrupted() ? fail("") : code;
 }

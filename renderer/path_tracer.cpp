@@ -10,6 +10,7 @@
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
+#include "common/interrupt.h"
 #include "common/progress.h"
 #include "common/rng.h"
 #include "common/sampling.h"
@@ -150,10 +151,11 @@ Result<Image> render_path(const RenderScene& scene, const SceneCamera& camera_de
       enable_flush_denormals();
       PathTracerCounters counters;
       std::vector<uint32_t> rows(static_cast<size_t>(spp));
-      for (int tile = range.begin(); tile != range.end(); ++tile) {
+      for (int tile = range.begin(); tile != range.end() && !interrupted(); ++tile) {
         const int x0 = (tile % tiles_x) * kTileSize, y0 = (tile / tiles_x) * kTileSize;
         const int x1 = std::min(x0 + kTileSize, width), y1 = std::min(y0 + kTileSize, height);
-        for (int y = y0; y < y1; ++y) {
+        // A stop is polled per pixel row (one relaxed load), then the rest is skipped.
+        for (int y = y0; y < y1 && !interrupted(); ++y) {
           for (int x = x0; x < x1; ++x) {
             const uint64_t pixel = uint64_t(y) * uint64_t(width) + uint64_t(x);
             Rng rng(options.seed, pixel);
@@ -164,6 +166,7 @@ Result<Image> render_path(const RenderScene& scene, const SceneCamera& camera_de
             }
             Rgb sum(0.0f), sum_sq(0.0f);
             for (int s = 0; s < spp; ++s) {
+              if ((s & 255) == 255 && interrupted()) break;  // a pixel of very many samples
               float jx = rng.uniform(), jy = rng.uniform();
               if (options.stratify) {
                 jx = (float(s) + jx) / float(spp);
@@ -194,6 +197,7 @@ Result<Image> render_path(const RenderScene& scene, const SceneCamera& camera_de
     });
   });
   progress.finish();
+  if (interrupted()) return interrupted_status();
 
   const double seconds = timer.seconds();
   const uint64_t total = camera_rays + bounce_rays + shadow_rays;

@@ -3,7 +3,11 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
 #include <optional>
+#include <utility>
+
+#include <sys/stat.h>
 
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
@@ -11,6 +15,7 @@
 #include <tbb/task_arena.h>
 
 #include "common/bins.h"
+#include "common/interrupt.h"
 #include "common/mesh.h"
 #include "common/rng.h"
 #include "formats/pack.h"
@@ -292,7 +297,7 @@ class RadiositySolver {
   // Adds `link` to `receiver`, or replaces it by finer links while the oracle asks;
   // the larger element is split. Returns whether anything was refined.
   bool refine_into(uint32_t receiver, Link link, double threshold) {
-    if (link.is_zero()) return false;
+    if (link.is_zero() || interrupted()) return false;
     if (threshold > 0 && link_power(receiver, link) > threshold) {
       const uint32_t emitter = link.emitter;
       const bool emitter_first = nodes_[emitter].area >= nodes_[receiver].area;
@@ -318,7 +323,7 @@ class RadiositySolver {
   bool refine_all(double threshold) {
     bool refined = false;
     const size_t count = nodes_.size();
-    for (uint32_t n = 0; n < count; ++n) {
+    for (uint32_t n = 0; n < count && !interrupted(); ++n) {
       if (links[n].empty()) continue;
       std::vector<Link> old;
       old.swap(links[n]);
@@ -335,6 +340,7 @@ class RadiositySolver {
   void gather() {
     gathered.assign(rad_.size(), Rgb());
     tbb::parallel_for(tbb::blocked_range<size_t>(0, nodes_.size()), [&](const tbb::blocked_range<size_t>& range) {
+      if (interrupted()) return;
       for (size_t n = range.begin(); n != range.end(); ++n) {
         const Node& node = nodes_[n];
         Rgb* g = &gathered[node.offset];
@@ -718,6 +724,7 @@ class RadiositySolver {
   // same cluster: its self-link, always split into its children's pairs),
   // refined by the oracle on the link's power bound.
   void refine_any(uint32_t receiver, uint32_t emitter, double threshold) {
+    if (interrupted()) return;  // the solve is abandoned
     if (receiver == emitter) {
       if (!is_cluster(receiver)) return;  // a patch does not light itself
       const std::vector<uint32_t> kids = children_of(receiver);
@@ -779,6 +786,7 @@ class RadiositySolver {
     }
     bool refined = false;
     for (const ClusterLink& l : all) {
+      if (interrupted()) break;
       if (cluster_link_power(l) > threshold) {
         refined = true;
         refine_any(l.receiver, l.emitter, threshold);
@@ -831,6 +839,7 @@ class RadiositySolver {
       }
       starts.push_back(end_depth);
       tbb::parallel_for(size_t(0), starts.size() - 1, [&](size_t g) {
+        if (interrupted()) return;
         for (size_t li = starts[g]; li < starts[g + 1]; ++li) {
           const ClusterLink& l = cluster_rx[li];
           const Rgb i = emitter_intensity(l) * l.geom[0];
@@ -1024,20 +1033,32 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
   RadiositySolution sol;
   RadiositySolver solver(sol, options);
 
-  // The packs the scene's textured quads name, each opened once.
+  // The packs the scene's textured quads name, each opened once: textures naming
+  // the same file (by device and inode, whatever the path's spelling) share it.
   sol.textures_ = std::make_shared<RadiosityTextures>();
   sol.textures_->list.resize(scene.textures.size());
+  std::map<std::pair<uint64_t, uint64_t>, std::shared_ptr<const RadiosityTexture>> by_file;
   for (const SceneObject& obj : scene.objects) {
     if (obj.texture < 0 || options.explicit_form) continue;
     if (size_t(obj.texture) >= scene.textures.size())
       return error("{}: {}: the texture is out of range", source, obj.location);
     auto& slot = sol.textures_->list[size_t(obj.texture)];
     if (slot) continue;
+    struct stat file = {};
+    const bool known = ::stat(scene.textures[size_t(obj.texture)].pack.c_str(), &file) == 0;
+    const std::pair<uint64_t, uint64_t> id{uint64_t(file.st_dev), uint64_t(file.st_ino)};
+    if (known)
+      if (const auto it = by_file.find(id); it != by_file.end()) {
+        slot = it->second;
+        continue;
+      }
     auto tx = open_texture(scene, size_t(obj.texture));
     if (!tx) return error("{}: {}: {}", source, obj.location, tx.message());
     sol.textures_->mapped_bytes += tx->pack.file_size();
     sol.textures_->table_bytes += tx->table_bytes;
-    slot.emplace(std::move(tx).value());
+    ++sol.textures_->pack_files;
+    slot = std::make_shared<const RadiosityTexture>(std::move(tx).value());
+    if (known) by_file.emplace(id, slot);
   }
 
   // Initial patches: plain quads, mesh triangles and textured tiles, in scene order.
@@ -1191,12 +1212,12 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
       phase.reset();
       solver.refine_any(RadiositySolver::kClusterBit, RadiositySolver::kClusterBit, threshold);
     } else {
-      for (uint32_t r = 0; r < sol.patch_count_; ++r)
+      for (uint32_t r = 0; r < sol.patch_count_ && !interrupted(); ++r)
         for (uint32_t e = 0; e < sol.patch_count_; ++e)
           if (r != e) solver.refine_into(r, solver.make_link(r, e), threshold);
     }
     link_seconds += phase.seconds();
-    for (int it = 0; it < options.iterations; ++it) {
+    for (int it = 0; it < options.iterations && !interrupted(); ++it) {
       phase.reset();
       bool refined = false;
       if (it > 0) {
@@ -1207,6 +1228,7 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
       phase.reset();
       solver.gather();
       if (clustered) solver.gather_clusters();
+      if (interrupted()) break;
       const double change = solver.push_pull_all(floor);
       solve_seconds += phase.seconds();
       sol.iterations = it + 1;
@@ -1214,6 +1236,7 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
       if (!refined && change < options.tolerance) break;
     }
   });
+  if (interrupted()) return interrupted_status();
 
   sol.link_count = 0;
   sol.cluster_link_count = solver.cluster_link_count();
@@ -1269,6 +1292,7 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
   stats.set("memory/radiosity/solver_bytes", node_bytes + radiance_bytes + link_bytes + cluster_bytes);
   stats.set("time/radiosity/cluster_build_s", cluster_seconds);
   stats.set("memory/packs/mapped_bytes", sol.textures_->mapped_bytes);
+  stats.set("memory/packs/files", sol.textures_->pack_files);
   stats.set("memory/packs/tables_bytes", sol.textures_->table_bytes);
   stats.set("time/radiosity/setup_s", setup_seconds);
   stats.set("time/radiosity/link_s", link_seconds);

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <memory>
 #include <optional>
 #include <vector>
 
@@ -48,7 +49,10 @@ struct RadiosityTexture {
 };
 
 struct RadiosityTextures {
-  std::vector<std::optional<RadiosityTexture>> list;  // per scene texture; empty where unused
+  // Per scene texture; empty where unused. Textures naming the same pack file
+  // share one mapping.
+  std::vector<std::shared_ptr<const RadiosityTexture>> list;
+  size_t pack_files = 0;  // distinct packs mapped
   uint64_t mapped_bytes = 0;
   uint64_t table_bytes = 0;
 };

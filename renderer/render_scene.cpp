@@ -2,6 +2,7 @@
 
 #include <algorithm>
 
+#include "common/interrupt.h"
 #include "common/mesh.h"
 #include "renderer/explicit_scene.h"
 #include "common/sampling.h"
@@ -81,6 +82,7 @@ Result<RenderScene> RenderScene::build(const Scene& scene) {
   if (!id) return id.status();
   rs.tri_offset_.assign(*id + 1, 0);
   LOOM_RETURN_IF_ERROR(rs.rays_->commit());
+  if (interrupted()) return interrupted_status();  // Embree's build itself is not interrupted
   return rs;
 }
 
