@@ -67,10 +67,20 @@ void write_text(const fs::path& path, const std::string& text) {
   out << text;
 }
 
-// A program started in the background, its stdout and stderr in files.
+// A program started in the background, its stdout and stderr in files. One
+// still running when it goes out of scope (a failed assertion) is killed.
 struct Child {
   pid_t pid = -1;
   fs::path out, err;
+  Child() = default;
+  Child(Child&& o) noexcept : pid(o.pid), out(std::move(o.out)), err(std::move(o.err)) { o.pid = -1; }
+  Child& operator=(Child&&) = delete;
+  ~Child() {
+    if (pid > 0) {
+      ::kill(pid, SIGKILL);
+      ::waitpid(pid, nullptr, 0);
+    }
+  }
 };
 
 Child start(const fs::path& folder, const std::string& tag, const fs::path& binary, const std::vector<std::string>& args,
@@ -80,10 +90,12 @@ Child start(const fs::path& folder, const std::string& tag, const fs::path& bina
   c.err = folder / (tag + ".stderr");
   std::vector<std::string> argv{binary.string()};
   argv.insert(argv.end(), args.begin(), args.end());
+  // Opened (emptied) here, before the fork: nothing of an earlier run's output
+  // can be read as this one's.
+  const int out = ::open(c.out.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  const int err = ::open(c.err.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   const pid_t pid = ::fork();
   if (pid == 0) {
-    const int out = ::open(c.out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    const int err = ::open(c.err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
     if (out < 0 || err < 0) ::_exit(127);
     ::dup2(out, STDOUT_FILENO);
     ::dup2(err, STDERR_FILENO);
@@ -95,6 +107,8 @@ Child start(const fs::path& folder, const std::string& tag, const fs::path& bina
     ::execv(raw[0], raw.data());
     ::_exit(127);
   }
+  if (out >= 0) ::close(out);
+  if (err >= 0) ::close(err);
   c.pid = pid;
   return c;
 }
@@ -137,6 +151,32 @@ bool wait_for_stderr(const Child& c, const std::string& text, double seconds) {
         read_text(c.err).find(text) == std::string::npos)
       return false;  // it ended without stalling
     std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  return false;
+}
+
+// The CPU time `pid` has used so far (all its threads), from /proc/PID/stat.
+double cpu_seconds(pid_t pid) {
+  const std::string stat = read_text(fmt::format("/proc/{}/stat", pid));
+  const size_t close = stat.rfind(')');  // after the command name, which may hold spaces
+  if (close == std::string::npos) return 0;
+  std::istringstream in(stat.substr(close + 2));
+  std::string field;
+  unsigned long long utime = 0, stime = 0;
+  for (int k = 3; k <= 13; ++k) in >> field;  // state .. cmajflt
+  in >> utime >> stime;
+  return double(utime + stime) / double(::sysconf(_SC_CLK_TCK));
+}
+
+// Waits until `c` has used `seconds` of CPU: a moment in its work that does not
+// depend on how loaded the machine is. False when it ends first.
+bool wait_for_cpu(const Child& c, double seconds) {
+  const auto deadline = Clock::now() + std::chrono::duration<double>(kHangSeconds);
+  while (Clock::now() < deadline) {
+    siginfo_t info = {};
+    if (::waitid(P_PID, id_t(c.pid), &info, WEXITED | WNOHANG | WNOWAIT) == 0 && info.si_pid == c.pid) return false;
+    if (cpu_seconds(c.pid) >= seconds) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
   return false;
 }
@@ -214,17 +254,17 @@ class CrashSafetyCli : public ::testing::Test {
     }
   }
 
-  // Starts `binary`, sends SIGINT after `delay_s`, and checks the stop: exit 130
+  // Starts `binary`, sends SIGINT once it has used `cpu_s` of CPU, and checks the stop: exit 130
   // within `bound_s` of the signal, the message naming `output`, no temporary
   // file, and `unchanged` (final name -> previous bytes) as they were.
-  void expect_clean_sigint(const fs::path& binary, const std::vector<std::string>& args, double delay_s, double bound_s,
+  void expect_clean_sigint(const fs::path& binary, const std::vector<std::string>& args, double cpu_s, double bound_s,
                            const std::string& program, const std::string& output,
                            const std::map<std::string, std::string>& unchanged) {
     Child c = start(folder_, "run", binary, args);
-    std::this_thread::sleep_for(std::chrono::duration<double>(delay_s));
-    int early = 0;
-    ASSERT_EQ(::waitpid(c.pid, &early, WNOHANG), 0) << "the run ended before the signal; make it longer:\n"
-                                                    << read_text(c.err);
+    if (!wait_for_cpu(c, cpu_s)) {
+      wait_for(c, kHangSeconds);
+      FAIL() << "the run ended before the signal; make it longer:\n" << read_text(c.err);
+    }
     const auto sent = Clock::now();
     ASSERT_EQ(::kill(c.pid, SIGINT), 0);
     const std::optional<int> status = wait_for(c, kHangSeconds);
@@ -264,7 +304,7 @@ TEST_F(CrashSafetyCli, SigintDuringPathTracingStopsWithinASecondAndWritesNothing
                                       (folder_ / "out.png").string(), "--stats", (folder_ / "out.json").string(),
                                       "--method", "path", "--spp", "100000", "--width", "64", "--height", "64",
                                       "--threads", "2", "-q"};
-  expect_clean_sigint(kRender, args, 0.6, kStopSeconds, "loom-render", (folder_ / "out.exr").string(), good_);
+  expect_clean_sigint(kRender, args, 0.3, kStopSeconds, "loom-render", (folder_ / "out.exr").string(), good_);
 }
 
 TEST_F(CrashSafetyCli, SigintDuringGatheringStopsWithinASecondAndWritesNothing) {
@@ -272,7 +312,7 @@ TEST_F(CrashSafetyCli, SigintDuringGatheringStopsWithinASecondAndWritesNothing) 
   const std::vector<std::string> args{scene().string(), "-o", (folder_ / "out.exr").string(), "--stats",
                                       (folder_ / "out.json").string(), "--method", "gather", "--spp", "100000",
                                       "--width", "64", "--height", "64", "--threads", "2", "-q"};
-  expect_clean_sigint(kRender, args, 0.6, kStopSeconds, "loom-render", (folder_ / "out.exr").string(),
+  expect_clean_sigint(kRender, args, 0.3, kStopSeconds, "loom-render", (folder_ / "out.exr").string(),
                       {{"out.exr", good_["out.exr"]}, {"out.json", good_["out.json"]}});
 }
 
@@ -282,7 +322,7 @@ TEST_F(CrashSafetyCli, SigintDuringTheRadiositySolveStopsWithinASecondAndWritesN
   write_text(scene(), room_scene(pack(), 64, 16));
   const std::vector<std::string> args{scene().string(), "-o", (folder_ / "out.exr").string(), "--method",
                                       "radiosity", "--eps", "1e-9", "--iterations", "10000", "--threads", "2", "-q"};
-  expect_clean_sigint(kRender, args, 0.6, kStopSeconds, "loom-render", (folder_ / "out.exr").string(),
+  expect_clean_sigint(kRender, args, 0.3, kStopSeconds, "loom-render", (folder_ / "out.exr").string(),
                       {{"out.exr", good_["out.exr"]}});
 }
 
@@ -290,9 +330,11 @@ TEST_F(CrashSafetyCli, SigintDuringTheRadiositySolveStopsWithinASecondAndWritesN
 // pack under the final name stays the previous one.
 TEST_F(CrashSafetyCli, SigintDuringABakeExits130AndKeepsThePreviousPack) {
   const std::string previous = read_text(pack());
-  const std::vector<std::string> args{kGrid.string(), "-o", pack().string(), "--levels", "3", "--bins", "8",
-                                      "--samples", "4096", "--threads", "2", "-q"};
-  expect_clean_sigint(kBake, args, 0.5, kHangSeconds, "loom-bake", pack().string(), {{"grid.btfpack", previous}});
+  // About 1 s of CPU, nearly all of it the BSDF tables; the signal comes 0.3 s in.
+  const std::vector<std::string> args{kGrid.string(), "-o", pack().string(), "--levels", "2", "--bins", "8",
+                                      "--samples", "4096", "--microfacets", "64", "--form-factor-rays", "16",
+                                      "--shadow-rays", "1", "--threads", "2", "-q"};
+  expect_clean_sigint(kBake, args, 0.3, kHangSeconds, "loom-bake", pack().string(), {{"grid.btfpack", previous}});
 }
 
 // The bound for a bake: a stop within a second in the middle of the BSDF
@@ -301,8 +343,10 @@ TEST_F(CrashSafetyCli, SigintDuringABakeExits130AndKeepsThePreviousPack) {
 // (drop DISABLED_) once that is merged.
 TEST_F(CrashSafetyCli, DISABLED_SigintDuringBakeTablesStopsWithinASecond) {
   const std::string previous = read_text(pack());
-  const std::vector<std::string> args{kGrid.string(), "-o", pack().string(), "--levels", "3", "--bins", "8",
-                                      "--samples", "65536", "--threads", "2", "-q"};
+  // About 3 s of CPU in the BSDF tables; the signal comes 1 s in.
+  const std::vector<std::string> args{kGrid.string(), "-o", pack().string(), "--levels", "2", "--bins", "8",
+                                      "--samples", "16384", "--microfacets", "64", "--form-factor-rays", "16",
+                                      "--shadow-rays", "1", "--threads", "2", "-q"};
   expect_clean_sigint(kBake, args, 1.0, kStopSeconds, "loom-bake", pack().string(), {{"grid.btfpack", previous}});
 }
 
@@ -333,7 +377,9 @@ TEST_F(CrashSafetyCli, SigkillMidWriteOfEachRenderOutputKeepsThePreviousFile) {
     ASSERT_TRUE(status && WIFSIGNALED(*status) && WTERMSIG(*status) == SIGKILL);
     EXPECT_EQ(read_text(folder_ / stalled), good_[stalled]) << stalled << " is not the previous good file";
     // Outputs written before the stalled one are complete new files.
-    if (std::string(stalled) != "out.exr") EXPECT_GT(fs::file_size(folder_ / "out.exr"), 0u);
+    if (std::string(stalled) != "out.exr") {
+      EXPECT_GT(fs::file_size(folder_ / "out.exr"), 0u);
+    }
     // The cleanup of docs/crash-safety.md: remove `.*.tmp-??????` siblings.
     for (const std::string& t : temps_in(folder_)) fs::remove(folder_ / t);
     EXPECT_TRUE(temps_in(folder_).empty());
@@ -477,14 +523,16 @@ TEST_F(CrashSafetyCli, HundredsOfTexturesOfOnePackAndHundredsOfPacksRenderInBoun
   EXPECT_EQ(many.mapped, uint64_t(kManyTextures) * pack_bytes);
   EXPECT_EQ(many.tracers, uint64_t(kManyTextures));
 
-  // Peak memory: the baseline, plus what is mapped, plus per texture its
-  // bookkeeping (radiosity nodes, links between 300 patches under clustering,
-  // gathering texture records, a PeriodicTracer's Embree scene per pack: well
-  // under 256 KiB each for a 2-triangle micro-geometry), plus 32 MiB for the
-  // allocator's and TBB's arenas.
-  constexpr uint64_t kPerTexture = 256 << 10, kSlack = 32ull << 20;
-  const uint64_t shared_bound = one.peak_rss + kManyTextures * kPerTexture + kSlack;
-  const uint64_t many_bound = one.peak_rss + many.mapped + 2 * kManyTextures * kPerTexture + kSlack;
+  // Peak memory: the one-texture run's, plus what is mapped, plus bookkeeping:
+  // per textured quad its radiosity node, radiances and cluster records (the
+  // solver reports ~1.3 KiB a patch here) and its gathering record, well under
+  // 8 KiB; per pack file its reader and its micro-geometry tracer (an Embree
+  // scene of a few triangles), well under 64 KiB; plus 6 MiB for the variation of
+  // the allocator's and TBB's arenas between runs. Mapping the shared pack once
+  // per texture instead (300 readers and tracers) would exceed the first bound.
+  constexpr uint64_t kPerTexture = 8 << 10, kPerPackFile = 64 << 10, kSlack = 6ull << 20;
+  const uint64_t shared_bound = one.peak_rss + kManyTextures * kPerTexture + pack_bytes + kSlack;
+  const uint64_t many_bound = one.peak_rss + many.mapped + kManyTextures * (kPerTexture + kPerPackFile) + kSlack;
   EXPECT_LT(shared.peak_rss, shared_bound);
   EXPECT_LT(many.peak_rss, many_bound);
   std::printf("peak RSS: 1 texture %.1f MiB; %d textures of one pack %.1f MiB; %d packs %.1f MiB (%.1f MiB mapped)\n",
