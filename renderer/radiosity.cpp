@@ -1035,6 +1035,9 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
 
   // The packs the scene's textured quads name, each opened once: textures naming
   // the same file (by device and inode, whatever the path's spelling) share it.
+  if (scene.textures.size() > kMaxRadiosityTextures)
+    return error("{}: the scene defines {} textures, more than the {} radiosity and gathering handle", source,
+                 scene.textures.size(), kMaxRadiosityTextures);
   sol.textures_ = std::make_shared<RadiosityTextures>();
   sol.textures_->list.resize(scene.textures.size());
   std::map<std::pair<uint64_t, uint64_t>, std::shared_ptr<const RadiosityTexture>> by_file;

@@ -88,6 +88,9 @@ struct RadiosityOptions {
 
 inline constexpr int kMaxRadiosityDepth = 12;
 inline constexpr int kMaxVisibilityRays = 256;
+// Most textures a scene may define for radiosity and gathering (a node keeps its
+// texture's index in 16 bits); many textures may name one pack, mapped once.
+inline constexpr size_t kMaxRadiosityTextures = 32767;
 // Textured patches a visibility or view ray may cross before it counts as blocked.
 inline constexpr int kMaxTextureCrossings = 32;
 

@@ -540,6 +540,20 @@ TEST_F(CrashSafetyCli, HundredsOfTexturesOfOnePackAndHundredsOfPacksRenderInBoun
               double(many.peak_rss) / (1 << 20), double(many.mapped) / (1 << 20));
 }
 
+// More textures than a radiosity node's 16-bit texture index holds is refused
+// with one sentence, not wrapped around (all naming the one pack: cheap).
+TEST_F(CrashSafetyCli, MoreTexturesThanRadiosityIndexesAreRefused) {
+  const std::vector<fs::path> packs(32768, pack());
+  write_text(folder_ / "huge.json", many_textures_scene(packs));
+  const int code = run_to_end(folder_, "huge", kRender,
+                              {(folder_ / "huge.json").string(), "-o", (folder_ / "huge.exr").string(), "--method",
+                               "radiosity", "-q"});
+  EXPECT_EQ(code, 1);
+  EXPECT_NE(read_text(folder_ / "huge.stderr").find("defines 32768 textures, more than the 32767"), std::string::npos)
+      << read_text(folder_ / "huge.stderr");
+  EXPECT_FALSE(fs::exists(folder_ / "huge.exr"));
+}
+
 // Four bakes at once into one folder: two to their own names (seeds 1 and 2), two
 // to the SAME name with those seeds. All succeed, no temporary file is left, and
 // the shared name holds one complete pack: byte for byte one of the two bakes
