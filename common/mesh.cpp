@@ -128,6 +128,8 @@ bool to_float(double value, float* out) {
   return true;
 }
 
+float max_abs(Vec3 p) { return std::max({std::fabs(p.x), std::fabs(p.y), std::fabs(p.z)}); }
+
 bool is_integral(double v) { return std::isfinite(v) && std::floor(v) == v; }
 
 Status check_text(const fs::path& path, std::string_view text) {
@@ -288,6 +290,9 @@ Status scan_obj(const fs::path& path, std::string_view text, const fs::path& fol
         if (!to_float(value, &c))
           return error("{}: line {}: vertex {} has a non-finite coordinate {} (or one beyond float range)",
                        file, line_number, vertex, quoted(word));
+        if (std::fabs(c) > kMaxMeshCoordinate)
+          return error("{}: line {}: vertex {} has coordinate {} beyond the limit of +-{:g}", file, line_number,
+                       vertex, quoted(word), kMaxMeshCoordinate);
       }
       scan->positions.emplace_back(xyz[0], xyz[1], xyz[2]);
       return Status::ok();
@@ -863,6 +868,9 @@ Result<Mesh> load_ply_unguarded(const fs::path& path) {
           if (!to_float(xyz_value[c], &position[c]))
             return error("{}: vertex {} has a non-finite coordinate ({}, {}, {}), or one beyond float range", file, i,
                          xyz_value[0], xyz_value[1], xyz_value[2]);
+        if (!(max_abs(position) <= kMaxMeshCoordinate))
+          return error("{}: vertex {} has a coordinate beyond the limit of +-{:g} ({}, {}, {})", file, i,
+                       kMaxMeshCoordinate, xyz_value[0], xyz_value[1], xyz_value[2]);
         mesh.positions.push_back(position);
       } else if (&e == face) {
         if (mesh.triangle_count() + polygon.size() - 2 > kMaxMeshTriangles)

@@ -36,6 +36,9 @@ struct Mesh {
 // Limits every loader enforces before allocating (absurd files are refused).
 inline constexpr size_t kMaxMeshVertices = size_t(1) << 26;
 inline constexpr size_t kMaxMeshTriangles = size_t(1) << 26;
+// Largest |coordinate| of a vertex (the scene's kMaxSceneCoordinate): areas and
+// normals of any triangle then stay inside float's range.
+inline constexpr float kMaxMeshCoordinate = 1e9f;
 // Vertices of one polygon. OBJ polygons stop at 255 (tinyobjloader stores a
 // face's vertex count in a byte).
 inline constexpr size_t kMaxPolygonVertices = 1024;
@@ -44,7 +47,7 @@ inline constexpr size_t kMaxObjPolygonVertices = 255;
 inline constexpr size_t kMaxPlyMaterials = 65536;
 
 // Loads .obj (with its .mtl) or .ply by extension (case-insensitive); refuses
-// NaN/infinite coordinates, out-of-range indices, polygons of fewer than three
+// NaN/infinite coordinates (and beyond kMaxMeshCoordinate), out-of-range indices, polygons of fewer than three
 // vertices, files over the limits above and files with no faces. Every error is
 // one sentence naming the file (and the line or element where there is one).
 Result<Mesh> load_mesh(const std::filesystem::path& path);

@@ -69,9 +69,14 @@ class Parser {
     return out;
   }
 
-  Result<Vec3> vec3(const json& j, const std::string& where) const {
+  // A position or direction: every component within kMaxSceneCoordinate.
+  Result<Vec3> point(const json& j, const std::string& where) const {
     auto t = triple(j, where);
     if (!t) return t.status();
+    for (int i = 0; i < 3; ++i)
+      if (std::fabs((*t)[size_t(i)]) > kMaxSceneCoordinate)
+        return fail(where + "/" + std::to_string(i),
+                    fmt::format("coordinate {} is beyond the limit of +-{:g}", (*t)[size_t(i)], kMaxSceneCoordinate));
     return Vec3((*t)[0], (*t)[1], (*t)[2]);
   }
 
@@ -104,14 +109,14 @@ class Parser {
     LOOM_RETURN_IF_ERROR(expect_keys(j, where, {"eye", "look_at", "up", "fov_y_deg", "width", "height"}));
     for (const char* key : {"eye", "look_at"})
       if (!j.contains(key)) return fail(where, fmt::format("missing \"{}\"; expected [x, y, z]", key));
-    auto eye = vec3(j["eye"], where + "/eye");
+    auto eye = point(j["eye"], where + "/eye");
     if (!eye) return eye.status();
-    auto look_at = vec3(j["look_at"], where + "/look_at");
+    auto look_at = point(j["look_at"], where + "/look_at");
     if (!look_at) return look_at.status();
     cam.eye = *eye;
     cam.look_at = *look_at;
     if (j.contains("up")) {
-      auto up = vec3(j["up"], where + "/up");
+      auto up = point(j["up"], where + "/up");
       if (!up) return up.status();
       cam.up = *up;
     }
@@ -199,7 +204,7 @@ class Parser {
       return fail(at + "/vertices", fmt::format("expected an array of 4 points, found {}",
                                                 v.is_array() ? fmt::format("{} points", v.size()) : type_name(v)));
     for (size_t i = 0; i < 4; ++i) {
-      auto p = vec3(v[i], at + "/vertices/" + std::to_string(i));
+      auto p = point(v[i], at + "/vertices/" + std::to_string(i));
       if (!p) return p.status();
       obj.vertices[i] = *p;
     }
@@ -238,7 +243,31 @@ class Parser {
         obj.repeat_m = *m;
         obj.repeat_n = *nn;
       }
+      LOOM_RETURN_IF_ERROR(check_tile(obj, at));
     }
+    return Status::ok();
+  }
+
+  // A textured quad's tile: its edges along v0->v1 and v0->v3 divided by the
+  // repeat. Too small to have distinct corners in float, or stretched beyond
+  // kMaxTileAspect, the tile mapping (and the sample's micro-geometry on it) is
+  // degenerate: refused, with the repeat that made it so.
+  Status check_tile(const SceneObject& obj, const std::string& at) const {
+    const auto& q = obj.vertices;
+    float scale = 0;
+    for (const Vec3& p : q) scale = std::max({scale, std::fabs(p.x), std::fabs(p.y), std::fabs(p.z)});
+    const float edge_u = length(q[1] - q[0]) / float(obj.repeat_m);
+    const float edge_v = length(q[3] - q[0]) / float(obj.repeat_n);
+    const float shortest = std::max(kMinTileEdgeFraction * scale, 1e-30f);
+    if (!(edge_u >= shortest && edge_v >= shortest))
+      return fail(at, fmt::format("the tile is degenerate: with repeat [{}, {}] its edges are {:g} and {:g} long, "
+                                  "below {:g} of the quad's coordinates ({:g})",
+                                  obj.repeat_m, obj.repeat_n, edge_u, edge_v, kMinTileEdgeFraction, shortest));
+    const float aspect = std::max(edge_u / edge_v, edge_v / edge_u);
+    if (!(aspect <= kMaxTileAspect))
+      return fail(at, fmt::format("the tile is degenerate: with repeat [{}, {}] its edges are {:g} and {:g} long, "
+                                  "an aspect ratio of {:g}, more than the limit of {:g}",
+                                  obj.repeat_m, obj.repeat_n, edge_u, edge_v, aspect, kMaxTileAspect));
     return Status::ok();
   }
 

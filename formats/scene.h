@@ -31,6 +31,15 @@ namespace loom {
 inline constexpr int kMaxImageSide = 16384;
 inline constexpr int kMaxRepeat = 4096;
 inline constexpr size_t kMaxSceneObjects = 1u << 20;
+// Largest |coordinate| of a quad corner, the camera's eye and look_at, and the
+// up vector's components (scene units). Products of a few coordinates (areas,
+// cross products of cross products) then stay far inside float's range.
+inline constexpr float kMaxSceneCoordinate = 1e9f;
+// A textured quad's tile (the quad divided by its repeat) must have edges at
+// least this fraction of the quad's largest coordinate (tiles smaller than a
+// few float steps have no distinct corners) and at most this aspect ratio.
+inline constexpr float kMinTileEdgeFraction = 1e-6f;
+inline constexpr float kMaxTileAspect = 1000.0f;
 
 struct SceneCamera {
   Vec3 eye;
