@@ -1,6 +1,8 @@
 #include "baker/bake.h"
 
+#include <cmath>
 #include <memory>
+#include <utility>
 
 #include <nlohmann/json.hpp>
 #include <tbb/global_control.h>
@@ -35,15 +37,22 @@ Status validate(const BakeOptions& o) {
   LOOM_RETURN_IF_ERROR(in_range("--bounces", o.bounces, 1, kMaxBakeBounces));
   LOOM_RETURN_IF_ERROR(in_range("--threads", o.threads, 0, kMaxBakeThreads));
   LOOM_RETURN_IF_ERROR(in_range("--microfacets", o.prepare.target_micro_patches, kMinMicroPatches, kMaxMicroPatches));
-  LOOM_RETURN_IF_ERROR(in_range("--shadow-rays", o.shadow_rays_per_bin, 1, 4096));
-  LOOM_RETURN_IF_ERROR(in_range("--form-factor-rays", o.form_factor_rays, 1, 1 << 20));
-  for (const auto& c : {o.reflectance_override, o.transmittance_override})
-    if (c && !(c->r >= 0 && c->g >= 0 && c->b >= 0 && c->r <= 1 && c->g <= 1 && c->b <= 1))
-      return error("material overrides must lie in [0, 1]");
+  LOOM_RETURN_IF_ERROR(in_range("--shadow-rays", o.shadow_rays_per_bin, 1, kMaxBakeShadowRays));
+  LOOM_RETURN_IF_ERROR(in_range("--form-factor-rays", o.form_factor_rays, 1, kMaxBakeFormFactorRays));
+  const std::pair<const char*, const std::optional<Rgb>*> overrides[] = {
+      {"--reflectance", &o.reflectance_override}, {"--transmittance", &o.transmittance_override}};
+  for (const auto& [option, c] : overrides)
+    if (*c && !((*c)->r >= 0 && (*c)->g >= 0 && (*c)->b >= 0 && (*c)->r <= 1 && (*c)->g <= 1 && (*c)->b <= 1))
+      return error("{} {} {} {} is out of range; expected three values in [0, 1]", option, (*c)->r, (*c)->g,
+                   (*c)->b);
   if (o.reflectance_override && o.transmittance_override)
     for (int ch = 0; ch < 3; ++ch)
       if ((*o.reflectance_override)[ch] + (*o.transmittance_override)[ch] > 1.0f)
-        return error("reflectance + transmittance exceeds 1 (the material would create energy)");
+        return error("--reflectance + --transmittance exceeds 1 (the material would create energy)");
+  if (!(std::isfinite(o.prepare.seam_tolerance) && o.prepare.seam_tolerance >= 0))
+    return error("--seam-tolerance {} is out of range; expected a finite length >= 0", o.prepare.seam_tolerance);
+  if (o.prepare.z_min && !(std::isfinite(*o.prepare.z_min) && std::isfinite(*o.prepare.z_max)))
+    return error("--z-range {} {} is not finite", *o.prepare.z_min, *o.prepare.z_max);
   if (o.prepare.z_min.has_value() != o.prepare.z_max.has_value())
     return error("--z-range needs both z_min and z_max");
   if (o.prepare.z_min && !(*o.prepare.z_min < *o.prepare.z_max))
@@ -51,10 +60,69 @@ Status validate(const BakeOptions& o) {
   return Status::ok();
 }
 
+namespace {
+
+GonioOptions gonio_options(const BakeOptions& options) {
+  GonioOptions gonio;
+  gonio.levels = options.levels;
+  gonio.bins_per_axis = options.bins_per_axis;
+  gonio.samples = options.samples;
+  gonio.bounces = options.bounces;
+  gonio.seed = options.seed;
+  return gonio;
+}
+
+ShadowOptions shadow_options(const BakeOptions& options) {
+  ShadowOptions shadow;
+  shadow.bins_per_axis = options.bins_per_axis;
+  shadow.rays_per_bin = options.shadow_rays_per_bin;
+  shadow.seed = options.seed;
+  return shadow;
+}
+
+InterreflectionOptions interreflection_options(const BakeOptions& options) {
+  InterreflectionOptions fi;
+  fi.bins_per_axis = options.bins_per_axis;
+  fi.form_factor_rays = options.form_factor_rays;
+  // Every inter-reflection a path of at most `bounces` interactions can make
+  // after its first (direct) one, like the tables' paths.
+  fi.bounces = std::max(options.bounces - 1, 1);
+  fi.seed = options.seed;
+  return fi;
+}
+
+double gib(uint64_t bytes) { return double(bytes) / double(uint64_t(1) << 30); }
+
+}  // namespace
+
+BakeMemory estimate_bake_memory(const BakeOptions& options, uint64_t micro_patches) {
+  BakeMemory m;
+  m.bsdf_bytes = bsdf_memory_bytes(gonio_options(options));
+  m.shadow_bytes = shadow_maps_memory_bytes(shadow_options(options), micro_patches);
+  m.interreflection_bytes = interreflection_memory_bytes(interreflection_options(options), micro_patches);
+  return m;
+}
+
+Status check_bake_memory(const std::string& source, const BakeOptions& options, uint64_t micro_patches,
+                         uint64_t budget_bytes) {
+  const uint64_t budget = budget_bytes > 0 ? budget_bytes : memory_budget_bytes(kMaxBakeBytes);
+  const BakeMemory m = estimate_bake_memory(options, micro_patches);
+  if (m.total() <= budget) return Status::ok();
+  return error("{}: --levels {} --bins {} with {} micro-patches would need an estimated {:.1f} GiB (BSDF tables "
+               "{:.1f}, shadow maps {:.1f}, F_i {:.1f}), more than the {:.1f} GiB limit (this machine's memory, at "
+               "most {} GiB); lower --levels, --bins, --microfacets or --form-factor-rays",
+               source, options.levels, options.bins_per_axis, micro_patches, gib(m.total()), gib(m.bsdf_bytes),
+               gib(m.shadow_bytes), gib(m.interreflection_bytes), gib(budget), kMaxBakeBytes >> 30);
+}
+
 Status bake(const std::filesystem::path& sample_path, const std::filesystem::path& pack_path,
             const BakeOptions& options, Stats& stats) {
   const std::string source = sample_path.string();
   if (Status s = validate(options); !s) return error("{}: {}", source, s.message());
+  // Up front with the micro-patch target (remeshing gives at least that many),
+  // again below with the count the preparation made.
+  LOOM_RETURN_IF_ERROR(
+      check_bake_memory(source, options, options.prepare.remesh ? uint64_t(options.prepare.target_micro_patches) : 0));
   std::optional<tbb::global_control> threads;
   if (options.threads > 0) threads.emplace(tbb::global_control::max_allowed_parallelism, size_t(options.threads));
   const Timer total;
@@ -74,6 +142,7 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   auto prepared = prepare_sample(*raw, options.prepare, source, &prep);
   if (!prepared) return prepared.status();
   const Sample& sample = *prepared;
+  LOOM_RETURN_IF_ERROR(check_bake_memory(source, options, sample.mesh.triangle_count()));
   stats.set("time/prepare_s", phase.seconds());
   stats.set("prepare/input_triangles", prep.input_triangles);
   stats.set("prepare/removed_degenerate", prep.removed_degenerate);
@@ -92,12 +161,7 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   phase.reset();
   const int cells = 1 << (options.levels - 1);
   const int bins = options.bins_per_axis * options.bins_per_axis;
-  GonioOptions gonio;
-  gonio.levels = options.levels;
-  gonio.bins_per_axis = options.bins_per_axis;
-  gonio.samples = options.samples;
-  gonio.bounces = options.bounces;
-  gonio.seed = options.seed;
+  GonioOptions gonio = gonio_options(options);
   auto gonio_progress = make_progress(options, "bsdf", uint64_t(2) * cells * cells * bins);
   gonio.progress = gonio_progress.get();
   auto tables = bake_bsdf(*scene, gonio);
@@ -109,10 +173,7 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
 
   // 3. Self-shadow maps.
   phase.reset();
-  ShadowOptions shadow;
-  shadow.bins_per_axis = options.bins_per_axis;
-  shadow.rays_per_bin = options.shadow_rays_per_bin;
-  shadow.seed = options.seed;
+  ShadowOptions shadow = shadow_options(options);
   auto shadow_progress = make_progress(options, "shadow maps", sample.mesh.triangle_count());
   shadow.progress = shadow_progress.get();
   auto shadows = bake_shadow_maps(*scene, shadow);
@@ -123,13 +184,7 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
 
   // 4. F_i.
   phase.reset();
-  InterreflectionOptions fi;
-  fi.bins_per_axis = options.bins_per_axis;
-  fi.form_factor_rays = options.form_factor_rays;
-  // Every inter-reflection a path of at most `bounces` interactions can make
-  // after its first (direct) one, like the tables' paths.
-  fi.bounces = std::max(options.bounces - 1, 1);
-  fi.seed = options.seed;
+  InterreflectionOptions fi = interreflection_options(options);
   auto fi_progress = make_progress(options, "interreflection", sample.mesh.triangle_count());
   fi.progress = fi_progress.get();
   auto inter = bake_interreflection(*scene, fi);

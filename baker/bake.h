@@ -26,6 +26,12 @@ inline constexpr int kMaxBakeBounces = 1000;
 inline constexpr int kMinMicroPatches = 8;
 inline constexpr int kMaxMicroPatches = 1 << 20;
 inline constexpr int kMaxBakeThreads = 1024;
+inline constexpr int kMaxBakeShadowRays = 4096;
+inline constexpr int kMaxBakeFormFactorRays = 1 << 20;
+// Largest estimated peak memory of a bake (tables, tallies, shadow maps, F_i),
+// lowered to the machine's physical memory where that is smaller: a bake over
+// it is refused before it allocates, with the estimate.
+inline constexpr uint64_t kMaxBakeBytes = uint64_t(64) << 30;
 
 struct BakeOptions {
   int levels = 3;
@@ -45,6 +51,19 @@ struct BakeOptions {
 
 // Checks every option's range; the message names the option.
 Status validate(const BakeOptions& options);
+
+// The bake's peak memory, estimated from its options and micro-patch count.
+struct BakeMemory {
+  uint64_t bsdf_bytes = 0;             // BRDF/BTDF/transparency tables and per-item tallies
+  uint64_t shadow_bytes = 0;           // self-shadow bit maps
+  uint64_t interreflection_bytes = 0;  // F_i and its working buffers
+  uint64_t total() const { return bsdf_bytes + shadow_bytes + interreflection_bytes; }
+};
+BakeMemory estimate_bake_memory(const BakeOptions& options, uint64_t micro_patches);
+// Refuses (naming `source`, the estimate and the options to lower) a bake whose
+// estimate exceeds `budget_bytes` (memory_budget_bytes(kMaxBakeBytes) by default).
+Status check_bake_memory(const std::string& source, const BakeOptions& options, uint64_t micro_patches,
+                         uint64_t budget_bytes = 0);
 
 // Bakes `sample_path` into `pack_path`. On failure nothing is written (a previous
 // file at `pack_path` stays as it was). Fills `stats` with rays, rays per second,

@@ -56,6 +56,18 @@ struct Scatter {
   bool black = true;       // rho = tau = 0: the path ends here
 };
 
+uint64_t table_floats(const GonioOptions& options) {
+  const uint64_t bins = uint64_t(options.bins_per_axis) * uint64_t(options.bins_per_axis);
+  uint64_t floats = 0;
+  for (int level = 0; level < options.levels; ++level) {
+    const uint64_t cells = uint64_t(1) << (2 * level);
+    floats += cells * (2 * bins * bins * 3 + bins);  // brdf + btdf + transparency
+  }
+  const uint64_t finest = uint64_t(1) << (2 * (options.levels - 1));
+  if (options.keep_standard_errors) floats += finest * (2 * bins * bins * 3 + bins + 2 * bins * 3);
+  return 2 * floats;  // both sides
+}
+
 Status check_options(const GonioOptions& options) {
   if (options.bins_per_axis < kMinBinsPerAxis || options.bins_per_axis > kGonioMaxBinsPerAxis)
     return error("goniophotometer: bins_per_axis {} is outside [{}, {}]", options.bins_per_axis,
@@ -66,15 +78,7 @@ Status check_options(const GonioOptions& options) {
     return error("goniophotometer: samples {} is outside [1, {}]", options.samples, kGonioMaxSamples);
   if (options.bounces < 1 || options.bounces > kGonioMaxBounces)
     return error("goniophotometer: bounces {} is outside [1, {}]", options.bounces, kGonioMaxBounces);
-  const uint64_t bins = uint64_t(options.bins_per_axis) * uint64_t(options.bins_per_axis);
-  uint64_t floats = 0;
-  for (int level = 0; level < options.levels; ++level) {
-    const uint64_t cells = uint64_t(1) << (2 * level);
-    floats += cells * (2 * bins * bins * 3 + bins);  // brdf + btdf + transparency
-  }
-  const uint64_t finest = uint64_t(1) << (2 * (options.levels - 1));
-  if (options.keep_standard_errors) floats += finest * (2 * bins * bins * 3 + bins + 2 * bins * 3);
-  const uint64_t bytes = 2 * floats * sizeof(float);  // both sides
+  const uint64_t bytes = table_floats(options) * sizeof(float);
   if (bytes > kGonioMaxTableBytes)
     return error("goniophotometer: levels {} with bins_per_axis {} need {:.1f} GiB of tables, more than the "
                  "{} GiB allowed; lower one of them",
@@ -482,6 +486,15 @@ class ScopedFlushDenormals {
 };
 
 }  // namespace
+
+uint64_t bsdf_memory_bytes(const GonioOptions& options) {
+  GonioOptions o = options;
+  o.levels = std::clamp(o.levels, 1, kGonioMaxLevels);
+  o.bins_per_axis = std::clamp(o.bins_per_axis, kMinBinsPerAxis, kGonioMaxBinsPerAxis);
+  const uint64_t bins = uint64_t(o.bins_per_axis) * uint64_t(o.bins_per_axis);
+  const uint64_t finest = uint64_t(1) << (2 * (o.levels - 1));
+  return table_floats(o) * sizeof(float) + 2 * finest * bins * sizeof(ItemTally);
+}
 
 Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& options) {
   const Timer timer;

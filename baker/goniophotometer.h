@@ -79,6 +79,11 @@ struct BsdfTables {
   std::array<std::vector<float>, 2> brdf_se, btdf_se, transparency_se, albedo_se, transmitted_albedo_se;
 };
 
+// Peak bytes bake_bsdf allocates for `options`: the tables of every side and
+// level (and the standard errors when kept) plus one tally per (side, finest
+// cell, incident bin). The tables alone are bounded by kGonioMaxTableBytes.
+uint64_t bsdf_memory_bytes(const GonioOptions& options);
+
 // Runs the whole simulation on all cores (TBB), deterministic for (seed, options)
 // whatever the thread count. Fails (a Status) on options outside the ranges
 // above, on tables larger than kGonioMaxTableBytes, and on a sample whose faces

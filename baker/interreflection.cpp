@@ -91,6 +91,15 @@ Result<std::vector<Patch>> make_patches(const Mesh& mesh) {
 
 }  // namespace
 
+uint64_t interreflection_memory_bytes(const InterreflectionOptions& options, uint64_t patch_count) {
+  const uint64_t n = uint64_t(std::clamp(options.bins_per_axis, kMinBinsPerAxis, kMaxBinsPerAxis));
+  const uint64_t bin_count = 2 * n * n;
+  // irradiance + its variance (2), values + std_error (6), b + next + total (6 + 6 + 3).
+  const uint64_t floats_per_bin = 2 + 6 + 15;
+  const uint64_t hit_list = 2 * uint64_t(std::max(options.form_factor_rays, 1)) * sizeof(Tally);
+  return patch_count * (bin_count * floats_per_bin * sizeof(float) + hit_list + sizeof(Patch) + sizeof(uint64_t));
+}
+
 Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const InterreflectionOptions& options) {
   LOOM_RETURN_IF_ERROR(check_options(options));
   auto made = make_patches(scene.sample().mesh);

@@ -70,6 +70,12 @@ struct Interreflection {
   double mean_std_error = 0;      // mean of std_error over all entries
 };
 
+// Peak bytes bake_interreflection allocates for `patch_count` micro-patches: the
+// per-bin irradiance, values and standard errors, the multi-bounce buffers when
+// bounces > 1 (or a patch transmits: counted always, as an upper bound) and the
+// form-factor hit lists (at most one entry per ray and side).
+uint64_t interreflection_memory_bytes(const InterreflectionOptions& options, uint64_t patch_count);
+
 // Runs on all cores of the current TBB arena. Errors: options out of range, or
 // a face whose material index is missing or out of range.
 Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const InterreflectionOptions& options);

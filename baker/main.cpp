@@ -66,8 +66,13 @@ int main(int argc, char** argv) {
       "pyramids, self-shadow maps, F_i inter-reflection, micro-geometry), simulated over the infinite\n"
       "periodic tiling. The sample lives in tile units: x,y in [0,1) repeating, z the height, macro\n"
       "plane z = 0, +z the front.\n"
-      "Example: loom-bake assets/samples/wicker.obj -o wicker.btfpack --stats wicker.bake.json"};
-  app.add_option("sample", sample, "Sample: .obj (+.mtl: Kd reflectance, Tf transmittance), .ply, or .vdb level set")
+      "Example: loom-bake assets/samples/wicker.obj -o wicker.btfpack --stats wicker.bake.json\n"
+      "Limits (docs/limits.md): every option's range is given below; a bake whose estimated memory\n"
+      "(BSDF tables + shadow maps + F_i, from --levels, --bins and the micro-patch count) exceeds the\n"
+      "machine's memory, at most 64 GiB, is refused before it starts, with the estimate."};
+  app.add_option("sample", sample, "Sample: .obj (+.mtl: Kd reflectance, Tf transmittance, in [0,1]), .ply, or .vdb level set; at most "
+                 "2^26 vertices and triangles, coordinates finite and within +-1e9, a level set at most 2^27 "
+                 "active voxels")
       ->required();
   app.add_option("-o,--output", output, "Output pack (.btfpack), written atomically")->required();
   app.add_option("--levels", opt.levels, fmt::format("Pyramid levels L (1..{}; level l has 2^l x 2^l cells)", loom::bake::kMaxBakeLevels));
@@ -79,12 +84,13 @@ int main(int argc, char** argv) {
   app.add_option("--microfacets", opt.prepare.target_micro_patches,
                  "Target micro-patch count for shadow maps and F_i (8..1048576)");
   app.add_option("--shadow-rays", opt.shadow_rays_per_bin, "Rays per micro-patch and bin for shadow maps (1..4096; default 5, odd so that the majority vote has no ties)");
-  app.add_option("--form-factor-rays", opt.form_factor_rays, "Rays per micro-patch for F_i form factors");
+  app.add_option("--form-factor-rays", opt.form_factor_rays, "Rays per micro-patch for F_i form factors (1..1048576)");
   app.add_option("--vdb-grid", opt.vdb_grid, "Grid to read from a .vdb (default: the first level set)");
-  app.add_option("--reflectance", reflectance, "Override every material's reflectance: R G B in [0,1]")->expected(3);
-  app.add_option("--transmittance", transmittance, "Override every material's diffuse transmittance: R G B")->expected(3);
-  app.add_option("--z-range", z_range, "Slab z_min z_max (tile units; must contain the geometry)")->expected(2);
-  app.add_option("--seam-tolerance", opt.prepare.seam_tolerance, "Largest seam mismatch accepted (tile units)");
+  app.add_option("--reflectance", reflectance, "Override every material's reflectance: R G B, each in [0,1]")->expected(3);
+  app.add_option("--transmittance", transmittance, "Override every material's diffuse transmittance: R G B, each in [0,1] (reflectance + "
+                 "transmittance at most 1 per channel)")->expected(3);
+  app.add_option("--z-range", z_range, "Slab z_min z_max (tile units, finite, z_min < z_max; must contain the geometry)")->expected(2);
+  app.add_option("--seam-tolerance", opt.prepare.seam_tolerance, "Largest seam mismatch accepted (tile units, finite, >= 0)");
   app.add_flag("--allow-seam-mismatch", opt.prepare.allow_seam_mismatch, "Bake even when the seams do not match");
   app.add_flag("--has-holes", opt.prepare.has_holes, "The sample is a zero-thickness sheet with holes");
   app.add_flag("--no-remesh", [&opt](int64_t) { opt.prepare.remesh = false; },

@@ -23,6 +23,11 @@ constexpr float kBelowOne = 0x1.fffffep-1f;
 
 }  // namespace
 
+uint64_t shadow_maps_memory_bytes(const ShadowOptions& options, uint64_t patch_count) {
+  const int n = std::clamp(options.bins_per_axis, kMinBinsPerAxis, kMaxBinsPerAxis);
+  return patch_count * (shadow_words_per_patch(n) * sizeof(uint64_t) + sizeof(Vec3));
+}
+
 Result<ShadowMaps> bake_shadow_maps(const PeriodicScene& scene, const ShadowOptions& options) {
   if (options.bins_per_axis < kMinBinsPerAxis || options.bins_per_axis > kMaxBinsPerAxis)
     return error("shadow maps: bins_per_axis {} is outside [{}, {}]", options.bins_per_axis, kMinBinsPerAxis,

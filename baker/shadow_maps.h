@@ -34,6 +34,10 @@ struct ShadowOptions {
   Progress* progress = nullptr;  // advanced once per micro-patch
 };
 
+// Bytes bake_shadow_maps allocates for `patch_count` micro-patches (the bit
+// words and one sample point per patch).
+uint64_t shadow_maps_memory_bytes(const ShadowOptions& options, uint64_t patch_count);
+
 struct ShadowMaps {
   // [patch][shadow_words_per_patch(N)] u64: sphere bin s is bit s%64 of word s/64;
   // the unused high bits of the last word are 0.

@@ -104,7 +104,7 @@ Status check_pebbles(const PebblesOptions& o) {
 
 }  // namespace
 
-Result<Mesh> load_vdb_level_set(const fs::path& path, const std::string& grid_name) {
+Result<Mesh> load_vdb_level_set(const fs::path& path, const std::string& grid_name, uint64_t max_active_voxels) {
   initialize_openvdb();
   const std::string name = path.string();
   std::error_code ec;
@@ -134,6 +134,15 @@ Result<Mesh> load_vdb_level_set(const fs::path& path, const std::string& grid_na
                    "as a sample",
                    name, chosen->getName(), class_name(chosen->getGridClass()), chosen->valueType());
     }
+    // The voxel count the writer recorded (OpenVDB's grid statistics), when it
+    // did: an absurd grid is refused before its tree is read.
+    if (const auto recorded =
+            chosen->getMetadata<openvdb::Int64Metadata>(openvdb::GridBase::META_FILE_VOXEL_COUNT);
+        recorded && recorded->value() > 0 && uint64_t(recorded->value()) > max_active_voxels) {
+      file.close();
+      return error("{}: level set \"{}\" has {} active voxels, more than the limit of {}", name,
+                   chosen->getName(), recorded->value(), max_active_voxels);
+    }
     grid = openvdb::gridPtrCast<openvdb::FloatGrid>(file.readGrid(chosen->getName()));
     file.close();
   } catch (const std::exception& e) {
@@ -142,6 +151,9 @@ Result<Mesh> load_vdb_level_set(const fs::path& path, const std::string& grid_na
   if (!grid) return error("{}: the level set could not be read as a float grid", name);
   if (grid->activeVoxelCount() == 0)
     return error("{}: level set \"{}\" is empty (no active voxels)", name, grid->getName());
+  if (grid->activeVoxelCount() > max_active_voxels)
+    return error("{}: level set \"{}\" has {} active voxels, more than the limit of {}", name, grid->getName(),
+                 grid->activeVoxelCount(), max_active_voxels);
 
   std::vector<openvdb::Vec3s> points;
   std::vector<openvdb::Vec3I> triangles;

@@ -23,8 +23,12 @@ namespace loom::bake {
 // normals pointing out of the solid (where the level set is positive), positions
 // in world (= tile) units, one default material (0.8 grey). Refuses a missing or
 // unreadable file, a grid that is absent, not a float level set or empty, and a
-// level set whose zero crossing has no polygons.
-Result<Mesh> load_vdb_level_set(const std::filesystem::path& path, const std::string& grid_name = "");
+// level set whose zero crossing has no polygons. A grid of more than
+// `max_active_voxels` active voxels is refused before it is meshed (and, when
+// the file records its voxel count, before it is read).
+inline constexpr uint64_t kMaxVdbActiveVoxels = uint64_t(1) << 27;
+Result<Mesh> load_vdb_level_set(const std::filesystem::path& path, const std::string& grid_name = "",
+                                uint64_t max_active_voxels = kMaxVdbActiveVoxels);
 
 // The periodic pebbles sample: pebbles (spheres) placed at random in the tile
 // and, for periodicity, repeated at every integer offset whose copy comes near

@@ -64,6 +64,16 @@ uint64_t peak_resident_bytes() {
   return static_cast<uint64_t>(usage.ru_maxrss) * 1024;  // Linux reports KiB
 }
 
+uint64_t physical_memory_bytes() {
+  const long pages = ::sysconf(_SC_PHYS_PAGES), page_bytes = ::sysconf(_SC_PAGESIZE);
+  return pages > 0 && page_bytes > 0 ? uint64_t(pages) * uint64_t(page_bytes) : 0;
+}
+
+uint64_t memory_budget_bytes(uint64_t cap) {
+  const uint64_t physical = physical_memory_bytes();
+  return physical > 0 && physical < cap ? physical : cap;
+}
+
 uint64_t current_resident_bytes() {
   std::ifstream statm("/proc/self/statm");
   uint64_t size_pages = 0, resident_pages = 0;

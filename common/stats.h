@@ -58,5 +58,10 @@ class ScopedPhase {
 uint64_t peak_resident_bytes();
 // Current resident set size in bytes (0 where unknown).
 uint64_t current_resident_bytes();
+// The machine's physical memory in bytes (0 where unknown).
+uint64_t physical_memory_bytes();
+// The most memory a job may plan to use: `cap`, or the machine's physical memory
+// when that is known and smaller. Estimates above it are refused up front.
+uint64_t memory_budget_bytes(uint64_t cap);
 
 }  // namespace loom

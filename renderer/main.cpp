@@ -80,6 +80,12 @@ int run(const Options& opt) {
     ro.seed = opt.seed;
     ro.threads = opt.threads;
     ro.explicit_form = opt.explicit_form;
+    if (opt.method == "gather") {
+      // Refused before the solve, not after it (render_gather checks it too).
+      ro.max_patches = render::GatherOptions().max_patches;
+      ro.patch_limit_hint = "final gathering starts every leaf from every initial patch; render it with --method "
+                            "radiosity or --method path";
+    }
     ro.clustering = opt.clustering == "on"    ? render::ClusteringRule::kOn
                     : opt.clustering == "off" ? render::ClusteringRule::kOff
                                               : render::ClusteringRule::kAuto;
@@ -177,8 +183,10 @@ int main(int argc, char** argv) {
   Options opt;
   CLI::App app{
       "loom-render: renders a Loom scene (JSON) to a linear-radiance OpenEXR image.\n"
-      "Example: loom-render assets/scenes/cornell_box.json -o cornell.exr --spp 64 --preview cornell.png"};
-  app.add_option("scene", opt.scene, "Scene file (JSON; see docs/scene-format.md)")->required();
+      "Example: loom-render assets/scenes/cornell_box.json -o cornell.exr --spp 64 --preview cornell.png\n"
+      "Limits (docs/limits.md): image sides 1..16384, width x height x spp at most 2^40 samples; radiosity\n"
+      "(and gather) at most 4194304 initial patches, their memory within the machine's (at most 64 GiB)."};
+  app.add_option("scene", opt.scene, "Scene file (JSON; see docs/scene-format.md; its limits: docs/limits.md)")->required();
   app.add_option("-o,--output", opt.output, "Output EXR (linear radiance, written atomically)");
   app.add_option("--export-explicit", opt.export_explicit,
                  "Write the explicit scene (textured quads replaced by their tiled micro-geometry) as OBJ+MTL");
@@ -194,7 +202,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1e-9, 1.0));
   app.add_option("--iterations", opt.iterations, "Radiosity: most gathering sweeps (1..10000)")
       ->check(CLI::Range(1, 10000));
-  app.add_option("--spp", opt.spp, "Samples (sub-pixel rays) per pixel, 1..1048576 (default: 9 for gather, 16 for path)")
+  app.add_option("--spp", opt.spp, "Samples (sub-pixel rays) per pixel, 1..1048576, and width x height x spp at most 2^40 (default: 9 "
+                 "for gather, 16 for path)")
       ->check(CLI::Range(1, loom::render::kMaxSpp));
   app.add_option("--eps-gather", opt.eps_gather,
                  "Gather: an element whose irradiance varies across a leaf by more than this fraction of the leaf's "
@@ -203,7 +212,8 @@ int main(int argc, char** argv) {
   app.add_option("--gather-rays", opt.gather_rays, "Gather: rays per gathering-list element and shading point (1..256)")
       ->check(CLI::Range(1, loom::render::kMaxGatherRays));
   app.add_option("--levels", opt.levels,
-                 "Gather: use only the top LEVELS levels of every pack's pyramid (0 = all), virtual ray tracing below")
+                 "Gather: use only the top LEVELS levels of every pack's pyramid (0 = all, at most 12), virtual ray "
+                 "tracing below")
       ->check(CLI::Range(0, loom::kPackMaxLevels));
   app.add_flag("--no-self-shadow", opt.no_self_shadow, "Gather: no self-shadowing in virtual ray tracing");
   app.add_flag("--no-interreflection", opt.no_interreflection,

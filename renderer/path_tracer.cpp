@@ -119,6 +119,10 @@ Status check_image_options(int requested_width, int requested_height, int width,
       height > kMaxImageSide)
     return error("image size {}x{} is out of range; expected 1..{} per side", width, height, kMaxImageSide);
   if (spp < 1 || spp > kMaxSpp) return error("--spp {} is out of range; expected 1..{}", spp, kMaxSpp);
+  if (const uint64_t samples = uint64_t(width) * uint64_t(height) * uint64_t(spp); samples > kMaxImageSamples)
+    return error("{}x{} pixels at --spp {} is {} samples, more than the limit of {} (2^40); lower --spp or the "
+                 "image size",
+                 width, height, spp, samples, kMaxImageSamples);
   if (threads < 0 || threads > kMaxThreads)
     return error("--threads {} is out of range; expected 0 (all cores) ..{}", threads, kMaxThreads);
   return Status::ok();

@@ -1040,6 +1040,36 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
     slot.emplace(std::move(tx).value());
   }
 
+  // Limits, before any patch is made: the count, and the memory of the initial
+  // patches' nodes and radiance (radiance and gathered, both sides, per bin).
+  const uint64_t budget = memory_budget_bytes(kMaxRadiosityBytes);
+  const uint64_t max_patches = std::min(options.max_patches, kMaxRadiosityPatches);
+  uint64_t planned_patches = 0, planned_bytes = 0;
+  auto plan = [&](uint64_t patches, uint64_t bins, const std::string& where) -> Status {
+    planned_patches += patches;
+    planned_bytes += patches * (sizeof(Node) + 4 * bins * sizeof(Rgb));
+    if (planned_patches > max_patches)
+      return error("{}: {}: the scene has more than {} initial patches (quads, mesh triangles and texture tiles) for "
+                   "{}; {}",
+                   source, where, max_patches, options.max_patches < kMaxRadiosityPatches ? "this method" : "radiosity",
+                   options.patch_limit_hint);
+    if (planned_bytes > budget)
+      return error("{}: {}: the initial radiosity patches alone would need {:.1f} GiB, more than the {:.1f} GiB limit "
+                   "(this machine's memory, at most {} GiB); lower the repeat or simplify the meshes",
+                   source, where, double(planned_bytes) / double(1u << 30), double(budget) / double(1u << 30),
+                   kMaxRadiosityBytes >> 30);
+    return Status::ok();
+  };
+  if (!options.explicit_form)
+    for (const SceneObject& obj : scene.objects) {
+      if (obj.type == ObjectType::kMesh) continue;  // counted when loaded
+      const bool textured = obj.texture >= 0 && size_t(obj.texture) < sol.textures_->list.size() &&
+                            sol.textures_->list[size_t(obj.texture)];
+      LOOM_RETURN_IF_ERROR(plan(textured ? uint64_t(obj.repeat_m) * uint64_t(obj.repeat_n) : 1,
+                                textured ? uint64_t(sol.textures_->list[size_t(obj.texture)]->count) : 1,
+                                obj.location));
+    }
+
   // Initial patches: plain quads, mesh triangles and textured tiles, in scene order.
   auto add_patch = [&](const std::array<Vec3, 4>& corners, bool triangle, int texture, Rgb albedo, Rgb transmittance,
                        Rgb emission) {
@@ -1063,6 +1093,7 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
     // The explicit scene (renderer/explicit_scene.h): every triangle a patch.
     auto mesh = build_explicit_mesh(scene);
     if (!mesh) return mesh.status();
+    LOOM_RETURN_IF_ERROR(plan(mesh->triangle_count(), 1, "the explicit scene"));
     for (size_t t = 0; t < mesh->triangle_count(); ++t) {
       const MeshMaterial& m = mesh->materials[mesh->face_materials[t]];
       const Vec3 p0 = mesh->positions[mesh->indices[3 * t]];
@@ -1078,6 +1109,7 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
         return error("{}: {}: the mesh's material is out of range", source, obj.location);
       auto mesh = load_mesh(obj.file);
       if (!mesh) return error("{}: {}: {}", source, obj.location, mesh.message());
+      LOOM_RETURN_IF_ERROR(plan(mesh->triangle_count(), 1, obj.location));
       for (size_t t = 0; t < mesh->triangle_count(); ++t) {
         Rgb albedo, transmittance, emission;
         if (obj.material >= 0) {

@@ -39,6 +39,7 @@
 #include <array>
 #include <cstdint>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "common/embree.h"
@@ -68,6 +69,13 @@ enum class FormFactorRule { kPolygon, kDisk };
 enum class ClusteringRule { kAuto, kOn, kOff };
 inline constexpr size_t kClusterAutoPatches = 512;
 
+// Most initial patches (plain quads + mesh triangles + texture tiles, or the
+// explicit scene's triangles) a solve accepts, and the most memory its initial
+// patches' nodes and radiances may take (lowered to the machine's physical
+// memory where that is smaller). Both are checked before the patches are made.
+inline constexpr uint64_t kMaxRadiosityPatches = uint64_t(1) << 22;
+inline constexpr uint64_t kMaxRadiosityBytes = uint64_t(64) << 30;
+
 struct RadiosityOptions {
   // BFA oracle: a link is refined while the power it carries onto its receiver
   // exceeds eps times the scene's total emitted power (so eps has no unit).
@@ -82,6 +90,11 @@ struct RadiosityOptions {
   // Solve the explicit scene instead: every textured quad replaced by its tiled
   // micro-geometry (renderer/explicit_scene.h), every triangle an initial patch.
   bool explicit_form = false;
+  // Most initial patches, at most kMaxRadiosityPatches; a caller with a lower
+  // limit of its own (final gathering: 4096) sets it and says why in `patch_limit_hint`,
+  // so that the scene is refused before it is solved.
+  uint64_t max_patches = kMaxRadiosityPatches;
+  std::string patch_limit_hint = "lower the repeat or simplify the meshes";
   uint64_t seed = 1;
   int threads = 0;              // 0: all cores
 };
