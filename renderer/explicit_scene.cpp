@@ -76,6 +76,9 @@ Result<Mesh> build_explicit_mesh(const Scene& scene) {
     if (obj.type == ObjectType::kMesh) {
       auto mesh = load_mesh(obj.file);
       if (!mesh) return error("{}: {}: {}", source, obj.location, mesh.message());
+      if (out.triangle_count() + mesh->triangle_count() > kMaxExplicitTriangles)
+        return error("{}: {}: the scene would have more than {} triangles with this mesh's {}", source, obj.location,
+                     kMaxExplicitTriangles, mesh->triangle_count());
       const auto base = static_cast<uint32_t>(out.materials.size());
       if (obj.material < 0) out.materials.insert(out.materials.end(), mesh->materials.begin(), mesh->materials.end());
       for (size_t t = 0; t < mesh->triangle_count(); ++t) {

@@ -231,7 +231,7 @@ TEST_F(MeshMatrix, MtlColours) {
       {"Tf 0.5 2 0.5", {"transmittance Tf", "outside [0, 1]"}},
       {"Ke 1 -1 1", {"negative or non-finite emission Ke"}},
       {"Ke nan 1 1", {"Ke value 'nan'"}},
-      {"Ke inf 1 1", {"Ke"}},
+      {"Ke inf 1 1", {"Ke value 'inf' is not a finite number"}},
   };
   for (const auto& [line, words] : cases) {
     SCOPED_TRACE(line);
