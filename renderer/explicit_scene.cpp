@@ -1,5 +1,6 @@
 #include "renderer/explicit_scene.h"
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 
@@ -61,7 +62,9 @@ void append_triangle(Mesh& mesh, Vec3 a, Vec3 b, Vec3 c, uint32_t material) {
 
 }  // namespace
 
-Result<Mesh> build_explicit_mesh(const Scene& scene) {
+Result<Mesh> build_explicit_mesh(const Scene& scene, size_t max_triangles, const std::string& limit_reason) {
+  max_triangles = std::min(max_triangles, kMaxExplicitTriangles);
+  const std::string why = limit_reason.empty() ? std::string() : " (" + limit_reason + ")";
   Mesh out;
   const std::string source = scene.path.empty() ? std::string("scene") : scene.path.string();
   for (const SceneMaterial& m : scene.materials) {
@@ -76,9 +79,9 @@ Result<Mesh> build_explicit_mesh(const Scene& scene) {
     if (obj.type == ObjectType::kMesh) {
       auto mesh = load_mesh(obj.file);
       if (!mesh) return error("{}: {}: {}", source, obj.location, mesh.message());
-      if (out.triangle_count() + mesh->triangle_count() > kMaxExplicitTriangles)
-        return error("{}: {}: the scene would have more than {} triangles with this mesh's {}", source, obj.location,
-                     kMaxExplicitTriangles, mesh->triangle_count());
+      if (out.triangle_count() + mesh->triangle_count() > max_triangles)
+        return error("{}: {}: the scene would have more than {} triangles with this mesh's {}{}", source, obj.location,
+                     max_triangles, mesh->triangle_count(), why);
       const auto base = static_cast<uint32_t>(out.materials.size());
       if (obj.material < 0) out.materials.insert(out.materials.end(), mesh->materials.begin(), mesh->materials.end());
       for (size_t t = 0; t < mesh->triangle_count(); ++t) {
@@ -99,9 +102,9 @@ Result<Mesh> build_explicit_mesh(const Scene& scene) {
       }
       const MicroGeometry& g = it->second;
       const size_t tiles = size_t(obj.repeat_m) * size_t(obj.repeat_n);
-      if (out.triangle_count() + tiles * (g.triangles.size() / 3) > kMaxExplicitTriangles)
-        return error("{}: {}: the explicit form would have more than {} triangles ({} tiles of {})", source,
-                     obj.location, kMaxExplicitTriangles, tiles, g.triangles.size() / 3);
+      if (out.triangle_count() + tiles * (g.triangles.size() / 3) > max_triangles)
+        return error("{}: {}: the explicit form would have more than {} triangles ({} tiles of {}){}", source,
+                     obj.location, max_triangles, tiles, g.triangles.size() / 3, why);
       const auto& q = obj.vertices;
       const Vec3 normal = normalize(cross(q[1] - q[0], q[3] - q[0]));
       const float tile_size = std::sqrt(length(q[1] - q[0]) / float(obj.repeat_m) * length(q[3] - q[0]) / float(obj.repeat_n));

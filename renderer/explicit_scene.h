@@ -11,6 +11,8 @@
 // s = sqrt(|v1-v0|/m * |v3-v0|/n) (the geometric mean of its sides).
 #pragma once
 
+#include <string>
+
 #include "common/mesh.h"
 #include "common/status.h"
 #include "formats/scene.h"
@@ -24,6 +26,9 @@ inline constexpr size_t kMaxExplicitTriangles = size_t(1) << 27;
 // materials (by index, names kept), then each mesh file's own, then each
 // texture's micro-materials (named texture/material). Meshes are loaded and
 // packs opened (and their micro-geometry verified) here; errors name the file.
-Result<Mesh> build_explicit_mesh(const Scene& scene);
+// More than `max_triangles` (at most kMaxExplicitTriangles) are refused before
+// they are made, the message ending with `limit_reason` when one is given.
+Result<Mesh> build_explicit_mesh(const Scene& scene, size_t max_triangles = kMaxExplicitTriangles,
+                                 const std::string& limit_reason = "");
 
 }  // namespace loom::render

@@ -2,7 +2,10 @@
 
 #include <algorithm>
 
+#include <fmt/format.h>
+
 #include "common/mesh.h"
+#include "common/stats.h"
 #include "renderer/explicit_scene.h"
 #include "common/sampling.h"
 
@@ -32,7 +35,16 @@ void add_triangle(std::vector<Vec3>& positions, std::vector<uint32_t>& indices, 
 }  // namespace
 
 Result<RenderScene> RenderScene::build(const Scene& scene) {
-  auto mesh = build_explicit_mesh(scene);
+  // The path tracer's memory per triangle: the explicit mesh, the render
+  // triangles and Embree's BVH (measured: 14.2 M triangles, 4.77 GB peak).
+  constexpr uint64_t kBytesPerTriangle = 340;
+  const uint64_t budget = memory_budget_bytes(kMaxRenderBytes);
+  const size_t max_triangles = size_t(std::min<uint64_t>(kMaxExplicitTriangles, budget / kBytesPerTriangle));
+  auto mesh = build_explicit_mesh(
+      scene, max_triangles,
+      fmt::format("the path tracer needs about {} bytes a triangle, and may use {:.1f} GiB: this machine's memory, "
+                  "at most {} GiB",
+                  kBytesPerTriangle, double(budget) / double(uint64_t(1) << 30), kMaxRenderBytes >> 30));
   if (!mesh) return mesh.status();
   RenderScene rs;
   std::vector<Vec3> positions;

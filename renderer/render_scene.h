@@ -7,6 +7,7 @@
 // (v1-v0)x(v3-v0); a mesh triangle's, its winding).
 #pragma once
 
+#include <cstdint>
 #include <memory>
 #include <vector>
 
@@ -16,6 +17,11 @@
 #include "formats/scene.h"
 
 namespace loom::render {
+
+// Most memory the path tracer's scene (explicit mesh, triangles, BVH) may take,
+// lowered to the machine's physical memory where that is smaller; checked
+// from the triangle count before the triangles are made.
+inline constexpr uint64_t kMaxRenderBytes = uint64_t(64) << 30;
 
 struct Triangle {
   Vec3 p0, e1, e2;   // p0 and edges p1-p0, p2-p0

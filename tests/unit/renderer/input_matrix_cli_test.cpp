@@ -1,7 +1,7 @@
 // The input matrix of docs/limits.md through the programs, as a user meets it:
 // a pack of a newer (or older) format version named by a scene, a camera inside
 // a closed solid, scene meshes with non-finite or negative values, products of
-// in-range sizes that are absurd (pixels x spp, radiosity tiles), loom-bake's
+// in-range sizes that are absurd (pixels x spp, radiosity tiles, explicit triangles), loom-bake's
 // overrides, memory estimate and --for-scene record, and the limits in --help.
 // Every refusal: exit 1, one stderr line naming the file (or option) and the
 // problem, no output file.
@@ -99,7 +99,9 @@ class InputMatrixCli : public ::testing::Test {
     EXPECT_EQ(r.exit_code, 1) << r.out << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
     for (const std::string& w : words) EXPECT_NE(r.err.find(w), std::string::npos) << "'" << w << "' not in: " << r.err;
-    if (!output.empty()) EXPECT_FALSE(fs::exists(output)) << output << " was written";
+    if (!output.empty()) {
+      EXPECT_FALSE(fs::exists(output)) << output << " was written";
+    }
   }
 
   fs::path folder_;
@@ -182,7 +184,9 @@ TEST_F(InputMatrixCli, CameraInsideAClosedSolidRendersFiniteBlack) {
         ASSERT_GE(c[k], 0.0f);
         max = std::max(max, double(c[k]));
       }
-    if (std::string(method) == "path") EXPECT_EQ(max, 0.0);
+    if (std::string(method) == "path") {
+      EXPECT_EQ(max, 0.0);
+    }
   }
 }
 
@@ -230,6 +234,12 @@ TEST_F(InputMatrixCli, AbsurdProductsOfInRangeSizesAreRefused) {
   // The gathering's own limit (4096) is met before the radiosity solve, not after it.
   r = run(kRender, fmt::format("'{}' -o '{}' --method gather -q", textured.string(), exr.string()));
   expect_refused(r, {textured.string(), "more than 4096 initial patches", "--method path"}, exr);
+  // The path tracer's explicit form: 16.8 M tiles of the pack's micro-geometry,
+  // refused from the count (at most 2^27, fewer where memory is smaller) before
+  // any triangle is made.
+  r = run(kRender, fmt::format("'{}' -o '{}' --method path -q", textured.string(), exr.string()));
+  expect_refused(r, {textured.string(), "/objects/0", "the explicit form would have more than", "16777216 tiles",
+                     "bytes a triangle"}, exr);
 }
 
 TEST_F(InputMatrixCli, BakeRefusesBadOverridesAndAbsurdMemory) {
