@@ -185,7 +185,8 @@ int main(int argc, char** argv) {
       "loom-render: renders a Loom scene (JSON) to a linear-radiance OpenEXR image.\n"
       "Example: loom-render assets/scenes/cornell_box.json -o cornell.exr --spp 64 --preview cornell.png\n"
       "Limits (docs/limits.md): image sides 1..16384, width x height x spp at most 2^40 samples; radiosity\n"
-      "(and gather) at most 4194304 initial patches, their memory within the machine's (at most 64 GiB)."};
+      "at most 4194304 initial patches (gather: 4096), path at most 2^27 triangles in the explicit form;\n"
+      "the memory of either within the machine's (at most 64 GiB), estimated and refused up front."};
   app.add_option("scene", opt.scene, "Scene file (JSON; see docs/scene-format.md; its limits: docs/limits.md)")->required();
   app.add_option("-o,--output", opt.output, "Output EXR (linear radiance, written atomically)");
   app.add_option("--export-explicit", opt.export_explicit,
