@@ -19,7 +19,7 @@ loom_target_defaults(loom_baker_cgal)
 set_source_files_properties(${LOOM_BAKER_CGAL_SOURCES} PROPERTIES COMPILE_OPTIONS -Wno-null-dereference)
 
 add_library(loom_baker STATIC ${LOOM_BAKER_SOURCES})
-target_link_libraries(loom_baker PUBLIC loom_formats PRIVATE loom_baker_cgal OpenVDB::openvdb)
+target_link_libraries(loom_baker PUBLIC loom_formats PRIVATE loom_baker_cgal OpenVDB::openvdb loom_xxhash)
 loom_target_defaults(loom_baker)
 
 add_executable(loom-bake main.cpp)

@@ -1,15 +1,20 @@
 #include "baker/bake.h"
 
+#include <atomic>
+#include <cmath>
 #include <memory>
+#include <system_error>
 
 #include <nlohmann/json.hpp>
 #include <tbb/global_control.h>
 
+#include "baker/checkpoint.h"
 #include "baker/goniophotometer.h"
 #include "baker/interreflection.h"
 #include "baker/periodic_tracer.h"
 #include "baker/shadow_maps.h"
 #include "common/bins.h"
+#include "common/interrupt.h"
 #include "common/progress.h"
 #include "formats/pack.h"
 
@@ -26,6 +31,18 @@ std::unique_ptr<Progress> make_progress(const BakeOptions& options, const char* 
   return std::make_unique<Progress>(label, total, options.progress && Progress::stderr_is_terminal());
 }
 
+// A stop: saves what is done (when checkpointing) and says so in the stats.
+Status stopped(CheckpointWriter& checkpoint, Stats& stats) {
+  if (checkpoint.enabled()) {
+    if (Status s = checkpoint.save_now(); s) {
+      stats.set("resume/checkpoint_saved", checkpoint.path().string());
+    } else {
+      stats.set("resume/checkpoint_error", s.message());
+    }
+  }
+  return interrupted_status();
+}
+
 }  // namespace
 
 Status validate(const BakeOptions& o) {
@@ -37,6 +54,9 @@ Status validate(const BakeOptions& o) {
   LOOM_RETURN_IF_ERROR(in_range("--microfacets", o.prepare.target_micro_patches, kMinMicroPatches, kMaxMicroPatches));
   LOOM_RETURN_IF_ERROR(in_range("--shadow-rays", o.shadow_rays_per_bin, 1, 4096));
   LOOM_RETURN_IF_ERROR(in_range("--form-factor-rays", o.form_factor_rays, 1, 1 << 20));
+  if (!(o.checkpoint_interval_s >= 0 && o.checkpoint_interval_s <= kMaxCheckpointIntervalS))
+    return error("--checkpoint-interval {} is out of range; expected 0 (no checkpoints) to {} seconds",
+                 o.checkpoint_interval_s, kMaxCheckpointIntervalS);
   for (const auto& c : {o.reflectance_override, o.transmittance_override})
     if (c && !(c->r >= 0 && c->g >= 0 && c->b >= 0 && c->r <= 1 && c->g <= 1 && c->b <= 1))
       return error("material overrides must lie in [0, 1]");
@@ -58,6 +78,21 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   std::optional<tbb::global_control> threads;
   if (options.threads > 0) threads.emplace(tbb::global_control::max_allowed_parallelism, size_t(options.threads));
   const Timer total;
+
+  // 0. The checkpoint to resume from: checked whole now, its key once the sample is prepared.
+  const std::filesystem::path checkpoint_file = checkpoint_path(pack_path);
+  std::optional<CheckpointFile> resumed;
+  if (options.resume) {
+    std::error_code ec;
+    if (std::filesystem::exists(checkpoint_file, ec)) {
+      auto file = read_checkpoint_file(checkpoint_file);
+      if (!file) return file.status();
+      resumed = std::move(*file);
+    } else {
+      stats.set("resume/note", fmt::format("no checkpoint {} to resume from; baked from the start",
+                                           checkpoint_file.string()));
+    }
+  }
 
   // 1. The sample.
   Timer phase;
@@ -87,11 +122,36 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
 
   auto scene = PeriodicScene::build(sample);
   if (!scene) return error("{}: {}", source, scene.message());
+  if (interrupted()) return interrupted_status();
+
+  auto key = make_checkpoint_key(sample_path, sample, options);
+  if (!key) return key.status();
+  const int cells = 1 << (options.levels - 1);
+  const int bins = options.bins_per_axis * options.bins_per_axis;
+  const HemisphereBins hemisphere(options.bins_per_axis);
+  Checkpoint restored;
+  if (resumed) {
+    const std::string difference = describe_key_difference(resumed->key, *key);
+    if (!difference.empty())
+      return error("{}: the checkpoint was made for another bake ({}); bake without --resume to start over",
+                   checkpoint_file.string(), difference);
+    CheckpointLayout layout;
+    layout.bsdf_items_per_side = uint64_t(cells) * uint64_t(cells) * uint64_t(bins);
+    layout.bsdf_bins = bins;
+    layout.patches = sample.mesh.triangle_count();
+    layout.shadow_words_per_patch = uint64_t(shadow_words_per_patch(options.bins_per_axis));
+    layout.interreflection_values = layout.patches * uint64_t(hemisphere.sphere_count()) * 3;
+    auto decoded = decode_checkpoint(*resumed, layout);
+    if (!decoded) return decoded.status();
+    restored = std::move(*decoded);
+    resumed->bytes = std::string();  // decoded: free the copy
+  }
+  CheckpointWriter checkpoint(checkpoint_file, options.checkpoint_interval_s);
+  CheckpointContents contents;
+  contents.key = &*key;
 
   // 2. BRDF / BTDF / transparency pyramids.
   phase.reset();
-  const int cells = 1 << (options.levels - 1);
-  const int bins = options.bins_per_axis * options.bins_per_axis;
   GonioOptions gonio;
   gonio.levels = options.levels;
   gonio.bins_per_axis = options.bins_per_axis;
@@ -100,9 +160,32 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   gonio.seed = options.seed;
   auto gonio_progress = make_progress(options, "bsdf", uint64_t(2) * cells * cells * bins);
   gonio.progress = gonio_progress.get();
+  GonioWork gonio_work = restored.bsdf ? std::move(*restored.bsdf) : GonioWork::empty_for(gonio);
+  const uint64_t bsdf_reused = gonio_work.done_count();
+  std::atomic<uint64_t> bsdf_finished{0};
+  gonio_work.after_item = [&] {
+    checkpoint.save_if_due();
+    const uint64_t n = bsdf_finished.fetch_add(1, std::memory_order_relaxed) + 1;
+    if (options.after_unit) options.after_unit("bsdf", n);
+  };
+  gonio.work = &gonio_work;
+  contents.bsdf = &gonio_work;
+  contents.bsdf_tables = {&gonio_work.brdf[0],         &gonio_work.brdf[1], &gonio_work.btdf[0],
+                          &gonio_work.btdf[1],         &gonio_work.transparency[0],
+                          &gonio_work.transparency[1]};
+  checkpoint.set_contents(contents);
   auto tables = bake_bsdf(*scene, gonio);
   gonio_progress->finish();
+  if (!tables && interrupted()) return stopped(checkpoint, stats);
   if (!tables) return error("{}: {}", source, tables.message());
+  {
+    const size_t finest = size_t(options.levels - 1);
+    contents.bsdf_tables = {&tables->brdf[0][finest],         &tables->brdf[1][finest],
+                            &tables->btdf[0][finest],         &tables->btdf[1][finest],
+                            &tables->transparency[0][finest], &tables->transparency[1][finest]};
+    checkpoint.set_contents(contents);
+    (void)checkpoint.save_now();  // a failed save is reported at the end (stats checkpoint/error)
+  }
   const double gonio_s = phase.seconds();
   stats.set("time/bsdf_s", gonio_s);
   stats.set("rays/bsdf", tables->rays);
@@ -115,9 +198,26 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   shadow.seed = options.seed;
   auto shadow_progress = make_progress(options, "shadow maps", sample.mesh.triangle_count());
   shadow.progress = shadow_progress.get();
+  ShadowWork shadow_work = restored.shadow ? std::move(*restored.shadow)
+                                           : ShadowWork::empty_for(sample.mesh.triangle_count(), shadow);
+  const uint64_t shadow_reused = shadow_work.done_count();
+  std::atomic<uint64_t> shadow_finished{0};
+  shadow_work.after_patch = [&] {
+    checkpoint.save_if_due();
+    const uint64_t n = shadow_finished.fetch_add(1, std::memory_order_relaxed) + 1;
+    if (options.after_unit) options.after_unit("shadow", n);
+  };
+  shadow.work = &shadow_work;
+  contents.shadow = &shadow_work;
+  contents.shadow_words = &shadow_work.words;
+  checkpoint.set_contents(contents);
   auto shadows = bake_shadow_maps(*scene, shadow);
   shadow_progress->finish();
+  if (!shadows && interrupted()) return stopped(checkpoint, stats);
   if (!shadows) return error("{}: {}", source, shadows.message());
+  contents.shadow_words = &shadows->words;
+  checkpoint.set_contents(contents);
+  (void)checkpoint.save_now();
   stats.set("time/shadow_maps_s", phase.seconds());
   stats.set("rays/shadow_maps", shadows->rays);
 
@@ -132,9 +232,17 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   fi.seed = options.seed;
   auto fi_progress = make_progress(options, "interreflection", sample.mesh.triangle_count());
   fi.progress = fi_progress.get();
-  auto inter = bake_interreflection(*scene, fi);
+  const bool interreflection_reused = restored.interreflection.has_value();
+  Result<Interreflection> inter =
+      interreflection_reused ? Result<Interreflection>(std::move(*restored.interreflection))
+                             : bake_interreflection(*scene, fi);
+  if (interreflection_reused) fi_progress->advance(sample.mesh.triangle_count());
   fi_progress->finish();
+  if (!inter && interrupted()) return stopped(checkpoint, stats);
   if (!inter) return error("{}: {}", source, inter.message());
+  contents.interreflection = &*inter;
+  checkpoint.set_contents(contents);
+  if (interrupted()) return stopped(checkpoint, stats);  // everything is done: the checkpoint keeps it all
   stats.set("time/interreflection_s", phase.seconds());
   stats.set("rays/interreflection", inter->rays);
 
@@ -192,6 +300,30 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   LOOM_RETURN_IF_ERROR(writer.add(BlobKind::kMaterials, 0, std::span<const float>(materials)));
   LOOM_RETURN_IF_ERROR(writer.write(pack_path));
   stats.set("time/write_s", phase.seconds());
+  std::error_code ec;
+  std::filesystem::remove(checkpoint_file, ec);  // the pack supersedes it (a stale one from another bake too)
+
+  const uint64_t patches = sample.mesh.triangle_count();
+  const uint64_t bsdf_items = gonio_work.items();
+  stats.set("resume/resumed", resumed.has_value());
+  stats.set("resume/bsdf_items_reused", bsdf_reused);
+  stats.set("resume/bsdf_items", bsdf_items);
+  stats.set("resume/shadow_patches_reused", shadow_reused);
+  stats.set("resume/shadow_patches", patches);
+  stats.set("resume/interreflection_reused", interreflection_reused);
+  stats.set("resume/units_reused", bsdf_reused + shadow_reused + (interreflection_reused ? patches : 0));
+  stats.set("resume/units_total", bsdf_items + 2 * patches);
+  if (resumed)
+    stats.set("resume/summary",
+              fmt::format("resumed from {}: reused {} of {} bsdf items, {} of {} shadow-map patches, {} "
+                          "inter-reflection",
+                          checkpoint_file.string(), bsdf_reused, bsdf_items, shadow_reused, patches,
+                          interreflection_reused ? "the" : "not the"));
+  stats.set("checkpoint/saves", checkpoint.saves());
+  stats.set("checkpoint/save_s", checkpoint.seconds());
+  stats.set("checkpoint/last_bytes", checkpoint.last_bytes());
+  stats.set("checkpoint/interval_s", options.checkpoint_interval_s);
+  if (Status s = checkpoint.first_error(); !s) stats.set("checkpoint/error", s.message());
 
   const uint64_t rays = tables->rays + shadows->rays + inter->rays;
   const double seconds = total.seconds();

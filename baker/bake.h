@@ -8,8 +8,10 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <optional>
 #include <string>
+#include <string_view>
 
 #include "baker/sample.h"
 #include "common/math.h"
@@ -26,6 +28,9 @@ inline constexpr int kMaxBakeBounces = 1000;
 inline constexpr int kMinMicroPatches = 8;
 inline constexpr int kMaxMicroPatches = 1 << 20;
 inline constexpr int kMaxBakeThreads = 1024;
+// Seconds of work between two checkpoint saves (docs/resume.md), by default.
+inline constexpr double kDefaultCheckpointIntervalS = 60;
+inline constexpr double kMaxCheckpointIntervalS = 7 * 24 * 3600;
 
 struct BakeOptions {
   int levels = 3;
@@ -41,13 +46,25 @@ struct BakeOptions {
   std::optional<Rgb> transmittance_override;
   PrepareOptions prepare;      // micro-patch target, seams, z-range, holes
   bool progress = true;
+  // Checkpoints (baker/checkpoint.h, docs/resume.md): saved to PACK.checkpoint
+  // every checkpoint_interval_s seconds of work (0: never), at the end of the
+  // bsdf and shadow-map phases and on a stop. `resume`: continue from that
+  // file (without one: bake from the start, stats resume/note says so).
+  double checkpoint_interval_s = kDefaultCheckpointIntervalS;
+  bool resume = false;
+  // Tests: called after each work unit ("bsdf" item, "shadow" patch) finishes,
+  // with the count finished so far in this run, from any thread.
+  std::function<void(std::string_view phase, uint64_t finished)> after_unit;
 };
 
 // Checks every option's range; the message names the option.
 Status validate(const BakeOptions& options);
 
 // Bakes `sample_path` into `pack_path`. On failure nothing is written (a previous
-// file at `pack_path` stays as it was). Fills `stats` with rays, rays per second,
+// file at `pack_path` stays as it was). On a stop (loom::interrupted(), polled
+// throughout) it saves the checkpoint and returns interrupted_status(); stats
+// resume/checkpoint_saved then names the file (absent when none could be saved).
+// On success the checkpoint is removed. Fills `stats` with rays, rays per second,
 // time per table, peak memory, preparation figures and error estimates.
 Status bake(const std::filesystem::path& sample_path, const std::filesystem::path& pack_path,
             const BakeOptions& options, Stats& stats);

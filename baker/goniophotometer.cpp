@@ -33,11 +33,15 @@
 #include <xmmintrin.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <cstring>
 #include <numeric>
+#include <type_traits>
 
 #include "common/bins.h"
 #include "common/check.h"
+#include "common/interrupt.h"
 #include "common/rng.h"
 #include "common/sampling.h"
 #include "common/stats.h"
@@ -155,6 +159,11 @@ struct ItemTally {
   uint64_t segments = 0, lost = 0, truncated = 0;
   double lost_energy = 0, truncated_energy = 0;  // channel means, in units of one ray's incident energy
 };
+// GonioWork stores an ItemTally as kGonioTallyWords words, bit for bit.
+static_assert(std::is_trivially_copyable_v<ItemTally> && sizeof(ItemTally) == kGonioTallyWords * sizeof(uint64_t));
+
+// Stop checks per item: every this many rays (a few microseconds of work each).
+constexpr int kRaysPerInterruptPoll = 64;
 
 // Standard error of the mean of K i.i.d. per-ray values with sum s1 and sum of squares s2.
 double standard_error(double s1, double s2, int k) {
@@ -246,20 +255,22 @@ namespace {
 class Goniophotometer {
  public:
   Goniophotometer(const PeriodicScene& scene, const GonioOptions& options, std::vector<Scatter> scatter,
-                  BsdfTables& tables)
+                  BsdfTables& tables, GonioWork& work)
       : scene_(scene),
         options_(options),
         scatter_(std::move(scatter)),
         bins_(options.bins_per_axis),
         tables_(tables),
+        work_(work),
         cells_(1 << (options.levels - 1)),
         bin_count_(bins_.count()) {}
 
   int cells() const { return cells_; }
   int bin_count() const { return bin_count_; }
 
-  // Step 2 for work item (side, cell, incident bin).
-  void run_item(uint64_t item, ItemTally& tally) const;
+  // Step 2 for work item (side, cell, incident bin); false when a stop was
+  // requested before it finished (it then wrote nothing).
+  bool run_item(uint64_t item, ItemTally& tally) const;
 
  private:
   const PeriodicScene& scene_;
@@ -267,11 +278,12 @@ class Goniophotometer {
   std::vector<Scatter> scatter_;
   HemisphereBins bins_;
   BsdfTables& tables_;
+  GonioWork& work_;
   int cells_;
   int bin_count_;
 };
 
-void Goniophotometer::run_item(uint64_t item, ItemTally& result) const {
+bool Goniophotometer::run_item(uint64_t item, ItemTally& result) const {
   ItemTally tally;  // local: neighbouring items' tallies share cache lines
   const int bins = bin_count_;
   const int in_bin = static_cast<int>(item % uint64_t(bins));
@@ -307,6 +319,7 @@ void Goniophotometer::run_item(uint64_t item, ItemTally& result) const {
   const std::vector<Scatter>& scatter = scatter_;
 
   for (int k = 0; k < k_rays; ++k) {
+    if (k % kRaysPerInterruptPoll == kRaysPerInterruptPoll - 1 && interrupted()) return false;
     double su, sv, du, dv;
     if (k < strata) {
       const int ds = static_cast<int>(direction_stratum[size_t(k)]);
@@ -398,12 +411,11 @@ void Goniophotometer::run_item(uint64_t item, ItemTally& result) const {
   }
 
   // Write this item's slices of the finest tables, and its standard errors.
-  const int finest = options_.levels - 1;
   const size_t s = size_t(side_index);
   const double kd = k_rays;
   const size_t pair0 = (size_t(cell) * size_t(bins) + size_t(in_bin)) * size_t(bins);
-  std::vector<float>& brdf = tables_.brdf[s][size_t(finest)];
-  std::vector<float>& btdf = tables_.btdf[s][size_t(finest)];
+  std::vector<float>& brdf = work_.brdf[s];
+  std::vector<float>& btdf = work_.btdf[s];
   const bool keep = options_.keep_standard_errors;
   std::array<double, 3> albedo_s1{}, albedo_s2{}, transmitted_s1{}, transmitted_s2{};
   for (int o = 0; o < bins; ++o) {
@@ -445,10 +457,11 @@ void Goniophotometer::run_item(uint64_t item, ItemTally& result) const {
   const size_t t_index = size_t(cell) * size_t(bins) + size_t(in_bin);
   const double transparency = double(untouched) / kd;
   const double transparency_se = standard_error(double(untouched), double(untouched), k_rays);
-  tables_.transparency[s][size_t(finest)][t_index] = static_cast<float>(transparency);
+  work_.transparency[s][t_index] = static_cast<float>(transparency);
   tally.transparency.add(transparency, transparency_se);
   if (keep) tables_.transparency_se[s][t_index] = static_cast<float>(transparency_se);
   result = tally;
+  return true;
 }
 
 // Step 3: level `level` from level + 1, each parent the mean of its four children.
@@ -483,12 +496,58 @@ class ScopedFlushDenormals {
 
 }  // namespace
 
+GonioWork GonioWork::empty_for(const GonioOptions& options) {
+  GonioWork work;
+  const uint64_t cells = uint64_t(1) << (2 * (std::max(options.levels, 1) - 1));
+  work.bins = options.bins_per_axis * options.bins_per_axis;
+  work.items_per_side = cells * uint64_t(work.bins);
+  for (size_t s = 0; s < 2; ++s) {
+    work.brdf[s].assign(work.items_per_side * size_t(work.bins) * 3, 0.0f);
+    work.btdf[s].assign(work.items_per_side * size_t(work.bins) * 3, 0.0f);
+    work.transparency[s].assign(work.items_per_side, 0.0f);
+  }
+  work.tallies.assign(2 * work.items_per_side * kGonioTallyWords, 0);
+  work.done.assign(2 * work.items_per_side, 0);
+  return work;
+}
+
+bool GonioWork::is_done(uint64_t item) const {
+  return std::atomic_ref<uint8_t>(const_cast<uint8_t&>(done[item])).load(std::memory_order_acquire) != 0;
+}
+
+void GonioWork::mark_done(uint64_t item) {
+  std::atomic_ref<uint8_t>(done[item]).store(1, std::memory_order_release);
+}
+
+uint64_t GonioWork::done_count() const {
+  uint64_t count = 0;
+  for (uint64_t item = 0; item < items(); ++item) count += is_done(item) ? 1 : 0;
+  return count;
+}
+
 Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& options) {
   const Timer timer;
   // Step 1.
   LOOM_RETURN_IF_ERROR(check_options(options));
   auto scatter = scatter_per_triangle(scene.sample().mesh);
   if (!scatter) return scatter.status();
+  GonioWork local_work;
+  GonioWork* work = options.work;
+  if (work == nullptr) {
+    local_work = GonioWork::empty_for(options);
+    work = &local_work;
+  } else {
+    if (options.keep_standard_errors)
+      return error("goniophotometer: a resumable bake does not keep standard errors");
+    const GonioWork expected = GonioWork::empty_for(options);
+    bool fits = work->items_per_side == expected.items_per_side && work->bins == expected.bins &&
+                work->tallies.size() == expected.tallies.size() && work->done.size() == expected.done.size();
+    for (size_t s = 0; s < 2; ++s)
+      fits = fits && work->brdf[s].size() == expected.brdf[s].size() &&
+             work->btdf[s].size() == expected.btdf[s].size() &&
+             work->transparency[s].size() == expected.transparency[s].size();
+    if (!fits) return error("goniophotometer: the work in progress was sized for other levels or bins");
+  }
 
   BsdfTables tables;
   tables.levels = options.levels;
@@ -498,7 +557,7 @@ Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& opt
     tables.brdf[s].resize(size_t(options.levels));
     tables.btdf[s].resize(size_t(options.levels));
     tables.transparency[s].resize(size_t(options.levels));
-    for (int level = 0; level < options.levels; ++level) {
+    for (int level = 0; level < options.levels - 1; ++level) {  // the finest level is the work's
       const size_t cells = size_t(1) << (2 * level);
       tables.brdf[s][size_t(level)].assign(cells * bins * bins * 3, 0.0f);
       tables.btdf[s][size_t(level)].assign(cells * bins * bins * 3, 0.0f);
@@ -515,17 +574,30 @@ Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& opt
   }
 
   // Step 2.
-  const Goniophotometer gonio(scene, options, std::move(*scatter), tables);
+  const Goniophotometer gonio(scene, options, std::move(*scatter), tables, *work);
   const uint64_t items_per_side = uint64_t(gonio.cells()) * uint64_t(gonio.cells()) * uint64_t(gonio.bin_count());
   const uint64_t items = 2 * items_per_side;
-  std::vector<ItemTally> tallies(items);
+  if (options.progress) options.progress->advance(work->done_count());
   tbb::parallel_for(tbb::blocked_range<uint64_t>(0, items, 1), [&](const tbb::blocked_range<uint64_t>& range) {
     const ScopedFlushDenormals flush;
     for (uint64_t item = range.begin(); item != range.end(); ++item) {
-      gonio.run_item(item, tallies[item]);
+      if (work->is_done(item)) continue;
+      if (interrupted()) return;
+      ItemTally tally;
+      if (!gonio.run_item(item, tally)) return;
+      std::memcpy(work->tallies.data() + item * kGonioTallyWords, &tally, sizeof(tally));
+      work->mark_done(item);
       if (options.progress) options.progress->advance();
+      if (work->after_item) work->after_item();
     }
   });
+  if (interrupted()) return interrupted_status();
+  const size_t finest_level = size_t(options.levels - 1);
+  for (size_t s = 0; s < 2; ++s) {
+    tables.brdf[s][finest_level] = std::move(work->brdf[s]);
+    tables.btdf[s][finest_level] = std::move(work->btdf[s]);
+    tables.transparency[s][finest_level] = std::move(work->transparency[s]);
+  }
 
   // Step 3.
   for (size_t s = 0; s < 2; ++s) {
@@ -544,7 +616,8 @@ Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& opt
   for (size_t s = 0; s < 2; ++s) {
     ItemTally total;
     for (uint64_t item = s * items_per_side; item < (s + 1) * items_per_side; ++item) {
-      const ItemTally& t = tallies[item];
+      ItemTally t;
+      std::memcpy(static_cast<void*>(&t), work->tallies.data() + item * kGonioTallyWords, sizeof(t));
       total.brdf.merge(t.brdf);
       total.btdf.merge(t.btdf);
       total.transparency.merge(t.transparency);

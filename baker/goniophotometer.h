@@ -18,6 +18,7 @@
 
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -37,6 +38,8 @@ inline constexpr int kGonioMaxBounces = 1000;
 // Largest total size of the tables (all sides, levels and standard errors), bytes.
 inline constexpr uint64_t kGonioMaxTableBytes = uint64_t(8) << 30;
 
+struct GonioWork;
+
 struct GonioOptions {
   int levels = 3;         // pyramid levels L (level l has 2^l x 2^l cells), in [1, kGonioMaxLevels]
   int bins_per_axis = 8;  // N, in [kMinBinsPerAxis, kGonioMaxBinsPerAxis]
@@ -46,6 +49,42 @@ struct GonioOptions {
   Progress* progress = nullptr;  // advanced once per (side, finest cell, incident bin)
   // Also return the finest level's per-entry standard errors (BsdfTables::*_se).
   bool keep_standard_errors = false;
+  // Resumable bakes (bake --resume, baker/checkpoint.h): null, or the work
+  // done so far; only the items it does not mark done are traced. Not with
+  // keep_standard_errors (a checkpoint does not carry them).
+  GonioWork* work = nullptr;
+};
+
+// An item's contribution beyond its table slices (error statistics, path
+// counts), as words, so that a checkpoint stores it bit for bit.
+inline constexpr size_t kGonioTallyWords = 30;
+
+// The goniophotometer's work in progress, what a checkpoint saves: the finest
+// level's tables, each item's tally, and which items are done. An item is
+// (side, finest cell, incident bin), numbered side-major like the tables, so
+// item t of side s owns the B*3 floats of brdf[s] and btdf[s] from
+// (t - s * items_per_side) * B * 3 and one transparency float. bake_bsdf
+// writes an item's slices and tally, then marks it done with release order
+// (is_done() reads with acquire), so a checkpoint saved from after_item while
+// other items run sees every done item complete. At the end bake_bsdf moves
+// the finest tables into its result (they are empty here afterwards); the
+// tallies and flags stay.
+struct GonioWork {
+  uint64_t items_per_side = 0;
+  int bins = 0;  // B = bins_per_axis^2
+  std::array<std::vector<float>, 2> brdf, btdf, transparency;  // finest level, per side
+  std::vector<uint64_t> tallies;  // [item][kGonioTallyWords]
+  std::vector<uint8_t> done;      // [item]: 1 when done
+  // Called by the worker that has just finished (and marked) an item, from
+  // any thread; other workers go on meanwhile.
+  std::function<void()> after_item;
+
+  // Sized for `options`, nothing done.
+  static GonioWork empty_for(const GonioOptions& options);
+  uint64_t items() const { return done.size(); }
+  bool is_done(uint64_t item) const;
+  void mark_done(uint64_t item);
+  uint64_t done_count() const;
 };
 
 // Tables in the pack's layouts (formats/pack.h): per side (0 front, 1 back) and level.
@@ -80,7 +119,9 @@ struct BsdfTables {
 };
 
 // Runs the whole simulation on all cores (TBB), deterministic for (seed, options)
-// whatever the thread count. Fails (a Status) on options outside the ranges
+// whatever the thread count, and whatever a resumed GonioWork had done. Polls
+// loom::interrupted() every few rays and returns interrupted_status() soon
+// after a stop is requested (options.work then holds what was done). Fails (a Status) on options outside the ranges
 // above, on tables larger than kGonioMaxTableBytes, and on a sample whose faces
 // lack materials or whose materials are not physical (reflectance and
 // transmittance in [0,1], their sum at most 1 per channel).

@@ -19,6 +19,7 @@
 #include <tbb/parallel_for.h>
 
 #include "common/bins.h"
+#include "common/interrupt.h"
 #include "common/rng.h"
 #include "common/sampling.h"
 
@@ -120,6 +121,7 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
     enable_flush_denormals();
     std::vector<uint32_t> keys;
     for (size_t i = range.begin(); i != range.end(); ++i) {
+      if (interrupted()) return;
       const Patch& patch = patches[i];
       if (patch.degenerate) {  // no area: it is never hit and leaves no radiance
         if (options.progress) options.progress->advance();
@@ -135,6 +137,7 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
         const float sign = side == 0 ? 1.0f : -1.0f;
         keys.clear();
         for (int r = 0; r < ff_rays; ++r) {
+          if (r % 64 == 63 && interrupted()) return;  // the phase is redone whole: leave at once
           const Vec3 origin = patch.point(ff_rng) + patch.normal * (sign * eps);
           const float u1 = ff_rng.uniform(), u2 = ff_rng.uniform();
           Vec3 local = sample_cosine_hemisphere(u1, u2);
@@ -161,6 +164,7 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
 
       Rng vis_rng(options.seed ^ kVisibilitySalt, i);
       for (size_t k = 0; k < bin_count; ++k) {
+        if (interrupted()) return;
         const Vec3 w = light_dirs[k];
         const float cos_nw = dot(patch.normal, w);
         if (cos_nw == 0) continue;  // edge-on: no irradiance on either side
@@ -179,6 +183,7 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
       if (options.progress) options.progress->advance();
     }
   });
+  if (interrupted()) return interrupted_status();
 
   // Step 2: one bounce. For bin k, a ray of i that hit side s of j brings back
   // B = (s lit ? rho_j : tau_j) |E_j|; E'_i is the mean over i's rays.
@@ -190,6 +195,7 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
     // Per bin and channel, over i's rays: sum of B, sum of B^2, visibility variance.
     std::vector<double> sum, sum_sq, vis_var;
     for (size_t i = range.begin(); i != range.end(); ++i) {
+      if (interrupted()) return;
       const Patch& patch = patches[i];
       const std::vector<Tally>& list = tallies[2 * i];
       if (patch.degenerate || list.empty()) continue;
@@ -233,6 +239,7 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
       }
     }
   });
+  if (interrupted()) return interrupted_status();
 
   // Transmission and further bounces (options.bounces > 1, or translucent
   // patches): micro-radiosity iterated on the same tallies. B[2 j + side] is
@@ -262,6 +269,7 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
       tbb::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
         std::vector<float> gathered(2 * row);
         for (size_t i = range.begin(); i != range.end(); ++i) {
+          if (interrupted()) return;
           std::fill(gathered.begin(), gathered.end(), 0.0f);
           for (size_t side = 0; side < 2; ++side)
             for (const Tally& t : tallies[2 * i + side]) {
@@ -281,6 +289,7 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
           }
         }
       });
+      if (interrupted()) return interrupted_status();
       b.swap(next);
     }
     for (size_t i = 0; i < patch_count; ++i)

@@ -71,7 +71,9 @@ struct Interreflection {
 };
 
 // Runs on all cores of the current TBB arena. Errors: options out of range, or
-// a face whose material index is missing or out of range.
+// a face whose material index is missing or out of range; interrupted_status()
+// soon after a stop is requested (loom::interrupted(), polled every few rays;
+// the phase keeps nothing then: checkpoints hold it only once it is complete).
 Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const InterreflectionOptions& options);
 
 }  // namespace loom::bake

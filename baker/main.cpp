@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "baker/bake.h"
+#include "common/interrupt.h"
 #include "common/stats.h"
 
 namespace {
@@ -98,6 +99,12 @@ int main(int argc, char** argv) {
   app.add_option("--texture", texture_name, "With --for-scene: the scene's name for this sample's texture");
   bool quiet = false;
   app.add_flag("-q,--quiet", quiet, "No progress bars");
+  app.add_flag("--resume", opt.resume,
+               "Continue from OUTPUT.checkpoint (saved periodically and on Ctrl-C; same sample and options); "
+               "without one, bake from the start (docs/resume.md)");
+  app.add_option("--checkpoint-interval", opt.checkpoint_interval_s,
+                 fmt::format("Seconds of work between checkpoint saves to OUTPUT.checkpoint (0 = none; default {:g})",
+                             loom::bake::kDefaultCheckpointIntervalS));
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -119,11 +126,27 @@ int main(int argc, char** argv) {
     opt.prepare.z_max = z_range[1];
   }
 
+  loom::install_interrupt_handlers();
   loom::Stats stats;
-  if (loom::Status s = loom::bake::bake(sample, output, opt, stats); !s) return fail(s.message());
+  if (loom::Status s = loom::bake::bake(sample, output, opt, stats); !s) {
+    if (!loom::interrupted()) return fail(s.message());
+    const auto& j = stats.json();
+    const auto saved = j.find("resume");
+    if (saved != j.end() && saved->contains("checkpoint_saved"))
+      fail(fmt::format("{}; the work done is saved in {}: run the same command with --resume to continue",
+                       s.message(), (*saved)["checkpoint_saved"].get<std::string>()));
+    else
+      fail(fmt::format("{}; no checkpoint was saved{}", s.message(),
+                       saved != j.end() && saved->contains("checkpoint_error")
+                           ? " (" + (*saved)["checkpoint_error"].get<std::string>() + ")"
+                           : std::string()));
+    return loom::interrupted_exit_code();
+  }
   if (!stats_path.empty())
     if (loom::Status s = stats.write(stats_path); !s) return fail(s.message());
   const auto& j = stats.json();
+  for (const char* line : {"summary", "note"})
+    if (j.contains("resume") && j["resume"].contains(line)) std::printf("loom-bake: %s\n", j["resume"][line].get<std::string>().c_str());
   std::printf("loom-bake: wrote %s\n", output.c_str());
   std::printf("loom-bake: %d levels, %dx%d bins, %llu micro-patches, %.2f s, %.1f M rays (%.2f M rays/s), peak %.0f MiB\n",
               opt.levels, opt.bins_per_axis, opt.bins_per_axis,

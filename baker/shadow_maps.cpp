@@ -3,6 +3,7 @@
 #include "baker/shadow_maps.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstddef>
 #include <numeric>
@@ -12,6 +13,7 @@
 #include <tbb/parallel_for.h>
 
 #include "common/bins.h"
+#include "common/interrupt.h"
 #include "common/rng.h"
 #include "formats/pack.h"
 
@@ -22,6 +24,28 @@ namespace {
 constexpr float kBelowOne = 0x1.fffffep-1f;
 
 }  // namespace
+
+ShadowWork ShadowWork::empty_for(size_t patches, const ShadowOptions& options) {
+  ShadowWork work;
+  work.words_per_patch = static_cast<size_t>(shadow_words_per_patch(options.bins_per_axis));
+  work.words.assign(patches * work.words_per_patch, 0);
+  work.done.assign(patches, 0);
+  return work;
+}
+
+bool ShadowWork::is_done(size_t patch) const {
+  return std::atomic_ref<uint8_t>(const_cast<uint8_t&>(done[patch])).load(std::memory_order_acquire) != 0;
+}
+
+void ShadowWork::mark_done(size_t patch) {
+  std::atomic_ref<uint8_t>(done[patch]).store(1, std::memory_order_release);
+}
+
+size_t ShadowWork::done_count() const {
+  size_t count = 0;
+  for (size_t patch = 0; patch < patches(); ++patch) count += is_done(patch) ? 1 : 0;
+  return count;
+}
 
 Result<ShadowMaps> bake_shadow_maps(const PeriodicScene& scene, const ShadowOptions& options) {
   if (options.bins_per_axis < kMinBinsPerAxis || options.bins_per_axis > kMaxBinsPerAxis)
@@ -39,8 +63,17 @@ Result<ShadowMaps> bake_shadow_maps(const PeriodicScene& scene, const ShadowOpti
   const float eps = scene.epsilon();
 
   ShadowMaps maps;
-  maps.words.assign(patch_count * words_per_patch, 0);
   maps.sample_points.resize(patch_count);
+  ShadowWork local_work;
+  ShadowWork* work = options.work;
+  if (work == nullptr) {
+    local_work = ShadowWork::empty_for(patch_count, options);
+    work = &local_work;
+  } else if (work->words_per_patch != words_per_patch || work->done.size() != patch_count ||
+             work->words.size() != patch_count * words_per_patch) {
+    return error("shadow maps: the work in progress was sized for another sample or bin count");
+  }
+  if (options.progress) options.progress->advance(work->done_count());
 
   tbb::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
     enable_flush_denormals();
@@ -55,10 +88,16 @@ Result<ShadowMaps> bake_shadow_maps(const PeriodicScene& scene, const ShadowOpti
       const bool degenerate = !(ng_length > 0) || !std::isfinite(ng_length);
       const Vec3 normal = degenerate ? Vec3(0, 0, 1) : ng / ng_length;
       maps.sample_points[patch] = centroid;
+      if (work->is_done(patch)) continue;
+      if (interrupted()) return;
 
       Rng rng(options.seed, patch);
-      uint64_t* words = maps.words.data() + patch * words_per_patch;
+      uint64_t* words = work->words.data() + patch * words_per_patch;
       for (int s = 0; s < sphere_bins; ++s) {
+        if (interrupted()) {  // a patch is 2 N^2 bins of rays: stop inside it, leaving it undone
+          std::fill(words, words + words_per_patch, uint64_t(0));
+          return;
+        }
         // n-rooks: ray r takes column stratum r and a shuffled row stratum, so any
         // count of rays covers the bin evenly in both coordinates.
         std::iota(rows.begin(), rows.end(), 0u);
@@ -81,9 +120,13 @@ Result<ShadowMaps> bake_shadow_maps(const PeriodicScene& scene, const ShadowOpti
         }
         if (2 * escaped > rays_per_bin) words[size_t(s) / 64] |= uint64_t(1) << (size_t(s) % 64);
       }
+      work->mark_done(patch);
       if (options.progress) options.progress->advance();
+      if (work->after_patch) work->after_patch();
     }
   });
+  if (interrupted()) return interrupted_status();
+  maps.words = std::move(work->words);
 
   maps.rays = uint64_t(patch_count) * uint64_t(sphere_bins) * uint64_t(rays_per_bin);
   return maps;

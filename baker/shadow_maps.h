@@ -11,6 +11,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include "baker/periodic_tracer.h"
@@ -22,6 +23,8 @@ namespace loom::bake {
 // Most rays per bin an option may ask for (absurd values are refused).
 inline constexpr int kMaxShadowRaysPerBin = 1024;
 
+struct ShadowWork;
+
 struct ShadowOptions {
   int bins_per_axis = 8;
   // Rays per bin. 1: the bin's centre direction. More: n-rooks jittered
@@ -32,6 +35,30 @@ struct ShadowOptions {
   int rays_per_bin = 5;
   uint64_t seed = 1;  // patch p draws from Rng(seed, p): the same bits on any thread count
   Progress* progress = nullptr;  // advanced once per micro-patch
+  // Resumable bakes (bake --resume, baker/checkpoint.h): null, or the maps
+  // done so far; only the patches it does not mark done are traced.
+  ShadowWork* work = nullptr;
+};
+
+// The shadow maps in progress, what a checkpoint saves: every patch's words
+// and which patches are done. A patch's words are written, then it is marked
+// done with release order (is_done() reads with acquire), so a checkpoint
+// saved from after_patch while other patches run sees done patches complete.
+// At the end bake_shadow_maps moves the words into its result (empty here
+// afterwards); the flags stay.
+struct ShadowWork {
+  size_t words_per_patch = 0;
+  std::vector<uint64_t> words;  // [patch][words_per_patch]
+  std::vector<uint8_t> done;    // [patch]: 1 when done
+  // Called by the worker that has just finished (and marked) a patch, from any thread.
+  std::function<void()> after_patch;
+
+  // Sized for `patches` patches and `options`, nothing done.
+  static ShadowWork empty_for(size_t patches, const ShadowOptions& options);
+  size_t patches() const { return done.size(); }
+  bool is_done(size_t patch) const;
+  void mark_done(size_t patch);
+  size_t done_count() const;
 };
 
 struct ShadowMaps {
@@ -43,7 +70,9 @@ struct ShadowMaps {
 };
 
 // Bakes the maps of every triangle of scene.sample() on all cores of the current
-// TBB arena. Errors: bins_per_axis or rays_per_bin out of range.
+// TBB arena. Errors: bins_per_axis or rays_per_bin out of range, a work in
+// progress of another size; interrupted_status() soon after a stop is requested
+// (loom::interrupted(), polled per patch and bin; options.work then holds what was done).
 Result<ShadowMaps> bake_shadow_maps(const PeriodicScene& scene, const ShadowOptions& options);
 
 }  // namespace loom::bake

@@ -19,6 +19,10 @@ loom_test_binary(loom_common_tests common loom_common)
 loom_test_binary(loom_formats_tests formats loom_formats)
 loom_test_binary(loom_baker_tests baker loom_baker)
 loom_test_binary(loom_renderer_tests renderer loom_renderer)
+# bake_cli_test.cpp runs loom-bake as a program.
+if(TARGET loom_baker_tests AND TARGET loom-bake)
+  add_dependencies(loom_baker_tests loom-bake)
+endif()
 # render_cli_test.cpp runs loom-render (and loom-bake for a small pack) as programs.
 if(TARGET loom_renderer_tests AND TARGET loom-render AND TARGET loom-bake)
   add_dependencies(loom_renderer_tests loom-render loom-bake)
