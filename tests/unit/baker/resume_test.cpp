@@ -45,7 +45,7 @@ BakeOptions tiny_options(int threads) {
   o.form_factor_rays = 8;
   o.prepare.target_micro_patches = 8;
   o.progress = false;
-  o.checkpoint_interval_s = 1e-9;  // a save after every unit: the checkpoint is as fresh as it can be
+  o.checkpoint_interval_s = 3600;  // saves at phase ends and on the stop only (fsyncs are slow)
   return o;
 }
 
@@ -260,8 +260,11 @@ TEST_F(Resume, WithoutResumeAnOldCheckpointIsIgnoredAndOverwritten) {
   old_options.samples = 9;
   interrupted_bake(old_options, "bsdf", 3);
   const std::string old_checkpoint = read_bytes(checkpoint_);
-  // A bake with other options, not resuming: ignores it, then saves its own over it.
-  interrupted_bake(tiny_options(1), "bsdf", 3);
+  // A bake with other options, not resuming: ignores it, then saves its own over it
+  // at its first periodic save.
+  BakeOptions periodic = tiny_options(1);
+  periodic.checkpoint_interval_s = 1e-9;
+  interrupted_bake(periodic, "bsdf", 3);
   EXPECT_NE(read_bytes(checkpoint_), old_checkpoint);
   Stats stats;
   ASSERT_TRUE(resume(tiny_options(1), stats).is_ok());  // the new checkpoint fits the new options
@@ -277,18 +280,18 @@ TEST_F(Resume, NoCheckpointsWhenTheIntervalIsZero) {
 }
 
 TEST_F(Resume, SavesPeriodicallyAndAtPhaseEnds) {
+  BakeOptions always = tiny_options(1);
+  always.checkpoint_interval_s = 1e-9;
   Stats stats;
-  ASSERT_TRUE(bake(sample_, pack_, tiny_options(1), stats).is_ok());
+  ASSERT_TRUE(bake(sample_, pack_, always, stats).is_ok());
   // One save per unit (the interval is ~0) plus the two phase ends.
   const auto& c = stats.json()["checkpoint"];
   EXPECT_GE(c["saves"].get<int>(), 32 + 2);
   EXPECT_GT(c["last_bytes"].get<uint64_t>(), 0u);
   EXPECT_FALSE(c.contains("error"));
 
-  BakeOptions hourly = tiny_options(1);
-  hourly.checkpoint_interval_s = 3600;
   Stats once;
-  ASSERT_TRUE(bake(sample_, pack_, hourly, once).is_ok());
+  ASSERT_TRUE(bake(sample_, pack_, tiny_options(1), once).is_ok());  // an hour's interval
   EXPECT_EQ(once.json()["checkpoint"]["saves"].get<int>(), 2) << "only the bsdf and shadow-map phase ends";
 }
 
