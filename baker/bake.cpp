@@ -184,7 +184,7 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
                             &tables->btdf[0][finest],         &tables->btdf[1][finest],
                             &tables->transparency[0][finest], &tables->transparency[1][finest]};
     checkpoint.set_contents(contents);
-    (void)checkpoint.save_now();  // a failed save is reported at the end (stats checkpoint/error)
+    (void)checkpoint.save_at_phase_end();  // a failed save is reported at the end (stats checkpoint/error)
   }
   const double gonio_s = phase.seconds();
   stats.set("time/bsdf_s", gonio_s);
@@ -217,7 +217,7 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   if (!shadows) return error("{}: {}", source, shadows.message());
   contents.shadow_words = &shadows->words;
   checkpoint.set_contents(contents);
-  (void)checkpoint.save_now();
+  (void)checkpoint.save_at_phase_end();
   stats.set("time/shadow_maps_s", phase.seconds());
   stats.set("rays/shadow_maps", shadows->rays);
 

@@ -48,7 +48,8 @@ struct BakeOptions {
   bool progress = true;
   // Checkpoints (baker/checkpoint.h, docs/resume.md): saved to PACK.checkpoint
   // every checkpoint_interval_s seconds of work (0: never), at the end of the
-  // bsdf and shadow-map phases and on a stop. `resume`: continue from that
+  // bsdf and shadow-map phases (when a tenth of the interval has passed since
+  // the last save) and on a stop. `resume`: continue from that
   // file (without one: bake from the start, stats resume/note says so).
   double checkpoint_interval_s = kDefaultCheckpointIntervalS;
   bool resume = false;

@@ -379,7 +379,8 @@ int64_t now_ns() {
 
 CheckpointWriter::CheckpointWriter(std::filesystem::path path, double interval_s)
     : path_(std::move(path)), interval_s_(interval_s) {
-  next_due_ns_.store(now_ns() + int64_t(interval_s_ * 1e9), std::memory_order_relaxed);
+  last_save_ns_ = now_ns();
+  next_due_ns_.store(last_save_ns_ + int64_t(interval_s_ * 1e9), std::memory_order_relaxed);
 }
 
 void CheckpointWriter::set_contents(const CheckpointContents& contents) {
@@ -400,12 +401,20 @@ Status CheckpointWriter::save_now() {
   return save_locked();
 }
 
+Status CheckpointWriter::save_at_phase_end() {
+  if (!enabled()) return Status::ok();
+  const std::lock_guard lock(mutex_);
+  if (now_ns() - last_save_ns_ < int64_t(interval_s_ * 0.1e9)) return Status::ok();
+  return save_locked();
+}
+
 Status CheckpointWriter::save_locked() {
   const Timer timer;
   const std::string bytes = encode_checkpoint(contents_);
   Status s = write_file_atomic(path_, bytes);
   seconds_ += timer.seconds();
-  next_due_ns_.store(now_ns() + int64_t(interval_s_ * 1e9), std::memory_order_relaxed);
+  last_save_ns_ = now_ns();
+  next_due_ns_.store(last_save_ns_ + int64_t(interval_s_ * 1e9), std::memory_order_relaxed);
   if (!s) {
     if (!first_error_) first_error_ = s.message();
     return s;

@@ -111,8 +111,12 @@ class CheckpointWriter {
   void set_contents(const CheckpointContents& contents);
   // From workers after each unit.
   void save_if_due();
-  // Saves now (phase ends, stops). Ok and nothing written when not enabled.
+  // Saves now (stops). Ok and nothing written when not enabled.
   Status save_now();
+  // Phase ends: saves when a tenth of the interval has passed since the last
+  // save (or the start), so that a short bake does not pay for saves it would
+  // never resume from (a stop still saves).
+  Status save_at_phase_end();
 
   int saves() const { return saves_; }
   double seconds() const { return seconds_; }
@@ -127,6 +131,7 @@ class CheckpointWriter {
   CheckpointContents contents_;
   std::mutex mutex_;
   std::atomic<int64_t> next_due_ns_{0};
+  int64_t last_save_ns_ = 0;  // or the start
   int saves_ = 0;
   double seconds_ = 0;
   uint64_t last_bytes_ = 0;

@@ -290,9 +290,11 @@ TEST_F(Resume, SavesPeriodicallyAndAtPhaseEnds) {
   EXPECT_GT(c["last_bytes"].get<uint64_t>(), 0u);
   EXPECT_FALSE(c.contains("error"));
 
-  Stats once;
-  ASSERT_TRUE(bake(sample_, pack_, tiny_options(1), once).is_ok());  // an hour's interval
-  EXPECT_EQ(once.json()["checkpoint"]["saves"].get<int>(), 2) << "only the bsdf and shadow-map phase ends";
+  // An hour's interval: a bake of milliseconds saves nothing, not even at the
+  // phase ends (less than a tenth of the interval after the start).
+  Stats none;
+  ASSERT_TRUE(bake(sample_, pack_, tiny_options(1), none).is_ok());
+  EXPECT_EQ(none.json()["checkpoint"]["saves"].get<int>(), 0);
 }
 
 TEST_F(Resume, RefusesAnAbsurdInterval) {
