@@ -141,6 +141,7 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
     layout.patches = sample.mesh.triangle_count();
     layout.shadow_words_per_patch = uint64_t(shadow_words_per_patch(options.bins_per_axis));
     layout.interreflection_values = layout.patches * uint64_t(hemisphere.sphere_count()) * 3;
+    layout.sphere_bins = uint64_t(hemisphere.sphere_count());
     auto decoded = decode_checkpoint(*resumed, layout);
     if (!decoded) return decoded.status();
     restored = std::move(*decoded);
@@ -233,6 +234,19 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   auto fi_progress = make_progress(options, "interreflection", sample.mesh.triangle_count());
   fi.progress = fi_progress.get();
   const bool interreflection_reused = restored.interreflection.has_value();
+  InterreflectionWork fi_work = restored.interreflection_work
+                                    ? std::move(*restored.interreflection_work)
+                                    : InterreflectionWork::empty_for(sample.mesh.triangle_count(), fi);
+  const uint64_t fi_reused = interreflection_reused ? sample.mesh.triangle_count() : fi_work.done_count();
+  std::atomic<uint64_t> fi_finished{0};
+  fi_work.after_patch = [&] {
+    checkpoint.save_if_due();
+    const uint64_t n = fi_finished.fetch_add(1, std::memory_order_relaxed) + 1;
+    if (options.after_unit) options.after_unit("interreflection", n);
+  };
+  fi.work = &fi_work;
+  contents.interreflection_work = &fi_work;
+  checkpoint.set_contents(contents);
   Result<Interreflection> inter =
       interreflection_reused ? Result<Interreflection>(std::move(*restored.interreflection))
                              : bake_interreflection(*scene, fi);
@@ -241,7 +255,9 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   if (!inter && interrupted()) return stopped(checkpoint, stats);
   if (!inter) return error("{}: {}", source, inter.message());
   contents.interreflection = &*inter;
+  contents.interreflection_work = nullptr;  // the result supersedes it
   checkpoint.set_contents(contents);
+  fi_work = InterreflectionWork();
   if (interrupted()) return stopped(checkpoint, stats);  // everything is done: the checkpoint keeps it all
   stats.set("time/interreflection_s", phase.seconds());
   stats.set("rays/interreflection", inter->rays);
@@ -311,14 +327,16 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   stats.set("resume/shadow_patches_reused", shadow_reused);
   stats.set("resume/shadow_patches", patches);
   stats.set("resume/interreflection_reused", interreflection_reused);
-  stats.set("resume/units_reused", bsdf_reused + shadow_reused + (interreflection_reused ? patches : 0));
+  stats.set("resume/interreflection_patches_reused", fi_reused);
+  stats.set("resume/interreflection_patches", patches);
+  stats.set("resume/units_reused", bsdf_reused + shadow_reused + fi_reused);
   stats.set("resume/units_total", bsdf_items + 2 * patches);
   if (resumed)
     stats.set("resume/summary",
-              fmt::format("resumed from {}: reused {} of {} bsdf items, {} of {} shadow-map patches, {} "
-                          "inter-reflection",
-                          checkpoint_file.string(), bsdf_reused, bsdf_items, shadow_reused, patches,
-                          interreflection_reused ? "the" : "not the"));
+              fmt::format("resumed from {}: reused {} of {} bsdf items, {} of {} shadow-map patches, {} of {} "
+                          "inter-reflection patches{}",
+                          checkpoint_file.string(), bsdf_reused, bsdf_items, shadow_reused, patches, fi_reused,
+                          patches, interreflection_reused ? " (the phase was complete)" : ""));
   stats.set("checkpoint/saves", checkpoint.saves());
   stats.set("checkpoint/save_s", checkpoint.seconds());
   stats.set("checkpoint/last_bytes", checkpoint.last_bytes());

@@ -53,7 +53,8 @@ struct BakeOptions {
   // file (without one: bake from the start, stats resume/note says so).
   double checkpoint_interval_s = kDefaultCheckpointIntervalS;
   bool resume = false;
-  // Tests: called after each work unit ("bsdf" item, "shadow" patch) finishes,
+  // Tests: called after each work unit ("bsdf" item, "shadow" patch,
+  // "interreflection" patch of its ray-traced first step) finishes,
   // with the count finished so far in this run, from any thread.
   std::function<void(std::string_view phase, uint64_t finished)> after_unit;
 };

@@ -19,7 +19,7 @@ namespace loom::bake {
 namespace {
 
 constexpr char kMagic[8] = {'L', 'O', 'O', 'M', 'C', 'K', 'P', 'T'};
-constexpr uint32_t kTagBsdf = 1, kTagShadow = 2, kTagInterreflection = 3;
+constexpr uint32_t kTagBsdf = 1, kTagShadow = 2, kTagInterreflection = 3, kTagInterreflectionWork = 4;
 
 std::string hex64(uint64_t v) { return fmt::format("{:016x}", v); }
 
@@ -298,6 +298,44 @@ Result<Checkpoint> decode_checkpoint(const CheckpointFile& file, const Checkpoin
       if (s.failed() || !s.at_end())
         return Status::error(corrupt(file.path, "its inter-reflection section has the wrong size"));
       out.interreflection = std::move(inter);
+    } else if (tag == kTagInterreflectionWork) {
+      const uint64_t patches = s.get<uint64_t>();
+      const uint64_t bins = s.get<uint64_t>();
+      const uint64_t done = s.get<uint64_t>();
+      if (s.failed() || patches != layout.patches || bins != layout.sphere_bins || done > patches)
+        return Status::error(corrupt(file.path, "its inter-reflection work section does not fit the options"));
+      InterreflectionWork work;
+      work.bin_count = size_t(bins);
+      work.hits.resize(size_t(2 * patches));
+      work.irradiance.assign(size_t(patches * bins), 0.0f);
+      work.irradiance_var.assign(size_t(patches * bins), 0.0f);
+      work.rays.assign(size_t(patches), 0);
+      work.done.assign(size_t(patches), 0);
+      for (uint64_t n = 0; n < done; ++n) {
+        const uint64_t patch = s.get<uint64_t>();
+        if (s.failed() || patch >= patches || work.done[patch])
+          return Status::error(corrupt(file.path, "an inter-reflection patch is out of range or repeated"));
+        work.rays[patch] = s.get<uint64_t>();
+        s.get_into(work.irradiance.data() + patch * bins, size_t(bins));
+        s.get_into(work.irradiance_var.data() + patch * bins, size_t(bins));
+        for (size_t side = 0; side < 2; ++side) {
+          const uint64_t count = s.get<uint64_t>();
+          if (s.failed() || count > s.remaining() / (2 * sizeof(uint32_t)))
+            return Status::error(corrupt(file.path, "an inter-reflection hit list runs past the end"));
+          std::vector<FormFactorHits>& list = work.hits[2 * patch + side];
+          list.resize(size_t(count));
+          for (FormFactorHits& h : list) {
+            h.key = s.get<uint32_t>();
+            h.count = s.get<uint32_t>();
+            if (h.key >= 2 * patches)
+              return Status::error(corrupt(file.path, "an inter-reflection hit names a patch out of range"));
+          }
+        }
+        work.done[patch] = 1;
+      }
+      if (s.failed() || !s.at_end())
+        return Status::error(corrupt(file.path, "its inter-reflection work section has the wrong size"));
+      out.interreflection_work = std::move(work);
     } else {
       return Status::error(corrupt(file.path, fmt::format("unknown section {}", tag)));
     }
@@ -362,6 +400,33 @@ std::string encode_checkpoint(const CheckpointContents& c) {
       put_span(out, std::span<const float>(inter.std_error));
       put(out, inter.rays);
       put(out, inter.mean_std_error);
+    });
+  }
+  if (c.interreflection_work != nullptr) {
+    const InterreflectionWork& w = *c.interreflection_work;
+    put_section(out, kTagInterreflectionWork, [&] {
+      put(out, uint64_t(w.patches()));
+      put(out, uint64_t(w.bin_count));
+      const size_t count_at = out.size();
+      put(out, uint64_t(0));
+      uint64_t done = 0;
+      for (size_t patch = 0; patch < w.patches(); ++patch) {
+        if (!w.is_done(patch)) continue;
+        put(out, uint64_t(patch));
+        put(out, w.rays[patch]);
+        put_span(out, std::span<const float>(w.irradiance.data() + patch * w.bin_count, w.bin_count));
+        put_span(out, std::span<const float>(w.irradiance_var.data() + patch * w.bin_count, w.bin_count));
+        for (size_t side = 0; side < 2; ++side) {
+          const std::vector<FormFactorHits>& list = w.hits[2 * patch + side];
+          put(out, uint64_t(list.size()));
+          for (const FormFactorHits& h : list) {
+            put(out, h.key);
+            put(out, h.count);
+          }
+        }
+        ++done;
+      }
+      std::memcpy(out.data() + count_at, &done, sizeof(done));
     });
   }
   put(out, uint64_t(XXH64(out.data(), out.size(), 0)));

@@ -3,7 +3,8 @@
 // While baking PACK, the bake saves the work units it has completed to
 // PACK.checkpoint (checkpoint_path): goniophotometer items (side, finest cell,
 // incident bin) with their table slices and tallies, shadow-map patches with
-// their words, and the inter-reflection phase once it is complete. A resumed
+// their words, inter-reflection patches' ray-traced first step (form-factor
+// hits, direct irradiance), and the inter-reflection phase once it is complete. A resumed
 // bake computes only the missing units; since every unit draws from its own
 // random stream, the pack is byte-identical to an uninterrupted bake.
 //
@@ -14,6 +15,8 @@
 //               f32 transparency | kGonioTallyWords u64 tally)
 //     2 shadow: u64 patches | u64 words_per_patch | u64 done | done x (u64 patch | words_per_patch u64)
 //     3 interreflection: u64 n | n f32 values | n f32 std_error | u64 rays | f64 mean_std_error
+//     4 interreflection step 1 (while the phase runs): u64 patches | u64 bins | u64 done | done x
+//               (u64 patch | u64 rays | bins f32 irradiance | bins f32 variance | 2 x (u64 n | n x (u32 key, u32 count)))
 //   u64 XXH64 (seed 0) of every byte before it.
 // Written whole through AtomicFile, so a kill mid-save leaves the previous
 // checkpoint as it was.
@@ -74,6 +77,7 @@ struct CheckpointLayout {
   uint64_t patches = 0;
   uint64_t shadow_words_per_patch = 0;
   uint64_t interreflection_values = 0;
+  uint64_t sphere_bins = 0;
 };
 
 // The decoded work: a phase absent from the file is nullopt.
@@ -81,6 +85,7 @@ struct Checkpoint {
   std::optional<GonioWork> bsdf;
   std::optional<ShadowWork> shadow;
   std::optional<Interreflection> interreflection;
+  std::optional<InterreflectionWork> interreflection_work;
 };
 // Errors: a section that does not fit `layout` or runs past its end (corrupt).
 Result<Checkpoint> decode_checkpoint(const CheckpointFile& file, const CheckpointLayout& layout);
@@ -95,6 +100,7 @@ struct CheckpointContents {
   const ShadowWork* shadow = nullptr;
   const std::vector<uint64_t>* shadow_words = nullptr;
   const Interreflection* interreflection = nullptr;
+  const InterreflectionWork* interreflection_work = nullptr;  // while the phase runs
 };
 // Safe while workers run: reads only units marked done.
 std::string encode_checkpoint(const CheckpointContents& contents);

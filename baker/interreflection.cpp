@@ -11,6 +11,7 @@
 #include "baker/interreflection.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstddef>
 #include <numeric>
@@ -43,11 +44,7 @@ struct Patch {
   }
 };
 
-// One (patch, side) that form-factor rays of a patch hit, and how many did.
-struct Tally {
-  uint32_t key;  // 2 * patch + side (0 front, 1 back)
-  uint32_t count;
-};
+using Tally = FormFactorHits;
 
 Status check_options(const InterreflectionOptions& options) {
   if (options.bins_per_axis < kMinBinsPerAxis || options.bins_per_axis > kMaxBinsPerAxis)
@@ -92,6 +89,31 @@ Result<std::vector<Patch>> make_patches(const Mesh& mesh) {
 
 }  // namespace
 
+InterreflectionWork InterreflectionWork::empty_for(size_t patches, const InterreflectionOptions& options) {
+  InterreflectionWork work;
+  work.bin_count = size_t(2) * size_t(options.bins_per_axis) * size_t(options.bins_per_axis);
+  work.hits.resize(2 * patches);
+  work.irradiance.assign(patches * work.bin_count, 0.0f);
+  work.irradiance_var.assign(patches * work.bin_count, 0.0f);
+  work.rays.assign(patches, 0);
+  work.done.assign(patches, 0);
+  return work;
+}
+
+bool InterreflectionWork::is_done(size_t patch) const {
+  return std::atomic_ref<uint8_t>(const_cast<uint8_t&>(done[patch])).load(std::memory_order_acquire) != 0;
+}
+
+void InterreflectionWork::mark_done(size_t patch) {
+  std::atomic_ref<uint8_t>(done[patch]).store(1, std::memory_order_release);
+}
+
+size_t InterreflectionWork::done_count() const {
+  size_t count = 0;
+  for (size_t patch = 0; patch < patches(); ++patch) count += is_done(patch) ? 1 : 0;
+  return count;
+}
+
 Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const InterreflectionOptions& options) {
   LOOM_RETURN_IF_ERROR(check_options(options));
   auto made = make_patches(scene.sample().mesh);
@@ -111,20 +133,38 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
   // side is lit, < 0 the back. irradiance_var: its estimate's variance.
   // tallies[2 i + side]: what side `side` of patch i sees (the back only when
   // bouncing more than once or when i transmits).
-  std::vector<std::vector<Tally>> tallies(2 * patch_count);
-  std::vector<float> irradiance(patch_count * bin_count, 0.0f);
-  std::vector<float> irradiance_var(patch_count * bin_count, 0.0f);
-  std::vector<uint64_t> patch_rays(patch_count, 0);
+  InterreflectionWork local_work;
+  InterreflectionWork* work = options.work;
+  if (work == nullptr) {
+    local_work = InterreflectionWork::empty_for(patch_count, options);
+    work = &local_work;
+  } else if (work->bin_count != bin_count || work->done.size() != patch_count ||
+             work->hits.size() != 2 * patch_count || work->irradiance.size() != patch_count * bin_count ||
+             work->irradiance_var.size() != patch_count * bin_count || work->rays.size() != patch_count) {
+    return error("inter-reflection: the work in progress was sized for another sample or bin count");
+  }
+  for (const std::vector<Tally>& list : work->hits)
+    for (const Tally& t : list)
+      if (t.key >= 2 * patch_count)
+        return error("inter-reflection: the work in progress names patch {} of {}", t.key / 2, patch_count);
+  std::vector<std::vector<Tally>>& tallies = work->hits;
+  std::vector<float>& irradiance = work->irradiance;
+  std::vector<float>& irradiance_var = work->irradiance_var;
+  std::vector<uint64_t>& patch_rays = work->rays;
+  if (options.progress) options.progress->advance(work->done_count());
 
   // Step 1: form-factor hit lists (geometry only) and direct irradiance per bin.
   tbb::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
     enable_flush_denormals();
     std::vector<uint32_t> keys;
     for (size_t i = range.begin(); i != range.end(); ++i) {
+      if (work->is_done(i)) continue;
       if (interrupted()) return;
       const Patch& patch = patches[i];
       if (patch.degenerate) {  // no area: it is never hit and leaves no radiance
+        work->mark_done(i);
         if (options.progress) options.progress->advance();
+        if (work->after_patch) work->after_patch();
         continue;
       }
       uint64_t rays = 0;
@@ -137,7 +177,11 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
         const float sign = side == 0 ? 1.0f : -1.0f;
         keys.clear();
         for (int r = 0; r < ff_rays; ++r) {
-          if (r % 64 == 63 && interrupted()) return;  // the phase is redone whole: leave at once
+          if (r % 64 == 63 && interrupted()) {  // leave the patch undone, as it was
+            tallies[2 * i].clear();
+            tallies[2 * i + 1].clear();
+            return;
+          }
           const Vec3 origin = patch.point(ff_rng) + patch.normal * (sign * eps);
           const float u1 = ff_rng.uniform(), u2 = ff_rng.uniform();
           Vec3 local = sample_cosine_hemisphere(u1, u2);
@@ -164,7 +208,13 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
 
       Rng vis_rng(options.seed ^ kVisibilitySalt, i);
       for (size_t k = 0; k < bin_count; ++k) {
-        if (interrupted()) return;
+        if (interrupted()) {  // leave the patch undone, as it was
+          tallies[2 * i].clear();
+          tallies[2 * i + 1].clear();
+          std::fill_n(irradiance.begin() + std::ptrdiff_t(i * bin_count), bin_count, 0.0f);
+          std::fill_n(irradiance_var.begin() + std::ptrdiff_t(i * bin_count), bin_count, 0.0f);
+          return;
+        }
         const Vec3 w = light_dirs[k];
         const float cos_nw = dot(patch.normal, w);
         if (cos_nw == 0) continue;  // edge-on: no irradiance on either side
@@ -180,7 +230,9 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
         irradiance_var[i * bin_count + k] = float(v_var * double(cos_nw) * double(cos_nw));
       }
       patch_rays[i] = rays;
+      work->mark_done(i);
       if (options.progress) options.progress->advance();
+      if (work->after_patch) work->after_patch();
     }
   });
   if (interrupted()) return interrupted_status();

@@ -33,6 +33,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include "baker/periodic_tracer.h"
@@ -46,6 +47,8 @@ inline constexpr int kMaxFormFactorRays = 1 << 20;
 inline constexpr int kMaxVisibilityRays = 1 << 16;
 inline constexpr int kMaxInterreflectionBounces = 1000;
 
+struct InterreflectionWork;
+
 struct InterreflectionOptions {
   int bins_per_axis = 8;
   int form_factor_rays = 256;  // cosine-weighted rays per micro-patch, from its front side
@@ -58,6 +61,39 @@ struct InterreflectionOptions {
   int bounces = 1;
   uint64_t seed = 1;           // deterministic per patch: the same values on any thread count
   Progress* progress = nullptr;  // advanced once per micro-patch
+  // Resumable bakes (bake --resume, baker/checkpoint.h): null, or the first
+  // (ray-tracing) step's results so far; only patches it does not mark done
+  // are traced. The later steps (arithmetic on them) always run whole.
+  InterreflectionWork* work = nullptr;
+};
+
+// What form-factor rays of one side of a patch hit: side `key % 2` (0 front)
+// of patch `key / 2`, `count` times.
+struct FormFactorHits {
+  uint32_t key = 0;
+  uint32_t count = 0;
+};
+
+// Step 1 in progress (per patch: form-factor hits, direct irradiance per bin,
+// rays), what a checkpoint saves. A patch's results are written, then it is
+// marked done with release order (is_done() reads with acquire), so a
+// checkpoint saved from after_patch while other patches run sees done patches
+// complete.
+struct InterreflectionWork {
+  size_t bin_count = 0;                     // 2 N^2 sphere bins
+  std::vector<std::vector<FormFactorHits>> hits;  // [2 patch + side], sorted by key
+  std::vector<float> irradiance, irradiance_var;  // [patch][bin]: signed V |n.w| (> 0: front lit), its variance
+  std::vector<uint64_t> rays;                     // [patch]
+  std::vector<uint8_t> done;                      // [patch]: 1 when done
+  // Called by the worker that has just finished (and marked) a patch, from any thread.
+  std::function<void()> after_patch;
+
+  // Sized for `patches` patches and `options`, nothing done.
+  static InterreflectionWork empty_for(size_t patches, const InterreflectionOptions& options);
+  size_t patches() const { return done.size(); }
+  bool is_done(size_t patch) const;
+  void mark_done(size_t patch);
+  size_t done_count() const;
 };
 
 struct Interreflection {
@@ -73,7 +109,7 @@ struct Interreflection {
 // Runs on all cores of the current TBB arena. Errors: options out of range, or
 // a face whose material index is missing or out of range; interrupted_status()
 // soon after a stop is requested (loom::interrupted(), polled every few rays;
-// the phase keeps nothing then: checkpoints hold it only once it is complete).
+// options.work then holds the patches whose first step is done).
 Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const InterreflectionOptions& options);
 
 }  // namespace loom::bake

@@ -132,18 +132,27 @@ TEST_P(ResumeSplit, GivesTheUninterruptedPackByteForByte) {
   EXPECT_EQ(bsdf_items, 32u);
   const uint64_t bsdf_reused = r["bsdf_items_reused"].get<uint64_t>();
   const uint64_t shadow_reused = r["shadow_patches_reused"].get<uint64_t>();
-  if (std::string(split.phase) == "bsdf") {
-    // At least the K finished before the stop; never all (the stop came first).
-    EXPECT_GE(bsdf_reused, split.after);
-    EXPECT_LT(bsdf_reused, bsdf_items);
-    EXPECT_EQ(shadow_reused, 0u);
-  } else {
-    EXPECT_EQ(bsdf_reused, bsdf_items);
-    EXPECT_GE(shadow_reused, split.after);
-    EXPECT_LT(shadow_reused, patches);
-  }
+  const uint64_t fi_reused = r["interreflection_patches_reused"].get<uint64_t>();
+  // The phases before the stopped one are reused whole; of the stopped one at
+  // least the K units finished before the stop, never all (the stop came
+  // first); nothing after it.
+  const std::string phase = split.phase;
+  const auto expect_reused = [&](const char* name, uint64_t reused, uint64_t all, int order) {
+    const int stopped_at = phase == "bsdf" ? 0 : phase == "shadow" ? 1 : 2;
+    if (order < stopped_at) {
+      EXPECT_EQ(reused, all) << name;
+    } else if (order == stopped_at) {
+      EXPECT_GE(reused, split.after) << name;
+      EXPECT_LT(reused, all) << name;
+    } else {
+      EXPECT_EQ(reused, 0u) << name;
+    }
+  };
+  expect_reused("bsdf", bsdf_reused, bsdf_items, 0);
+  expect_reused("shadow", shadow_reused, patches, 1);
+  expect_reused("interreflection", fi_reused, patches, 2);
   EXPECT_FALSE(r["interreflection_reused"].get<bool>());
-  EXPECT_EQ(r["units_reused"].get<uint64_t>(), bsdf_reused + shadow_reused);
+  EXPECT_EQ(r["units_reused"].get<uint64_t>(), bsdf_reused + shadow_reused + fi_reused);
   EXPECT_NE(r["summary"].get<std::string>().find("reused"), std::string::npos);
 }
 
@@ -151,7 +160,9 @@ INSTANTIATE_TEST_SUITE_P(Cases, ResumeSplit,
                          ::testing::Values(Split{"bsdf_1_to_2_threads", "bsdf", 5, 1, 2},
                                            Split{"bsdf_2_to_1_threads", "bsdf", 11, 2, 1},
                                            Split{"shadow_1_to_2_threads", "shadow", 3, 1, 2},
-                                           Split{"shadow_2_to_1_threads", "shadow", 7, 2, 1}),
+                                           Split{"shadow_2_to_1_threads", "shadow", 7, 2, 1},
+                                           Split{"interreflection_1_to_2_threads", "interreflection", 4, 1, 2},
+                                           Split{"interreflection_2_to_1_threads", "interreflection", 9, 2, 1}),
                          [](const ::testing::TestParamInfo<Split>& param_info) { return std::string(param_info.param.name); });
 
 TEST_F(Resume, ResumingTwiceFromSuccessiveStops) {
