@@ -291,10 +291,13 @@ TEST_F(Resume, NoCheckpointsWhenTheIntervalIsZero) {
 }
 
 TEST_F(Resume, SavesPeriodicallyAndAtPhaseEnds) {
+  // A flat tile (a few patches): ~50 units, each a save (fsync) here.
+  write_bytes(dir_ / "flat.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3\nf 1 3 4\n");
   BakeOptions always = tiny_options(1);
   always.checkpoint_interval_s = 1e-9;
+  always.prepare.has_holes = true;
   Stats stats;
-  ASSERT_TRUE(bake(sample_, pack_, always, stats).is_ok());
+  ASSERT_TRUE(bake(dir_ / "flat.obj", pack_, always, stats).is_ok());
   // One save per unit (the interval is ~0) plus the two phase ends.
   const auto& c = stats.json()["checkpoint"];
   EXPECT_GE(c["saves"].get<int>(), 32 + 2);
