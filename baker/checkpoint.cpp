@@ -49,7 +49,7 @@ void put_section(std::string& out, uint32_t tag, Write&& write) {
 // Bounds-checked reads from a byte range; any overrun sets failed().
 class Reader {
  public:
-  Reader(std::string_view bytes) : bytes_(bytes) {}
+  explicit Reader(std::string_view bytes) : bytes_(bytes) {}
   template <typename T>
   T get() {
     T value{};

@@ -135,18 +135,20 @@ int main(int argc, char** argv) {
     if (saved != j.end() && saved->contains("checkpoint_saved"))
       fail(fmt::format("{}; the work done is saved in {}: run the same command with --resume to continue",
                        s.message(), (*saved)["checkpoint_saved"].get<std::string>()));
+    else if (saved != j.end() && saved->contains("checkpoint_error"))
+      fail(fmt::format("{}; no checkpoint was saved ({})", s.message(),
+                       (*saved)["checkpoint_error"].get<std::string>()));
     else
       fail(fmt::format("{}; no checkpoint was saved{}", s.message(),
-                       saved != j.end() && saved->contains("checkpoint_error")
-                           ? " (" + (*saved)["checkpoint_error"].get<std::string>() + ")"
-                           : std::string()));
+                       opt.checkpoint_interval_s > 0 ? "" : " (--checkpoint-interval 0)"));
     return loom::interrupted_exit_code();
   }
   if (!stats_path.empty())
     if (loom::Status s = stats.write(stats_path); !s) return fail(s.message());
   const auto& j = stats.json();
   for (const char* line : {"summary", "note"})
-    if (j.contains("resume") && j["resume"].contains(line)) std::printf("loom-bake: %s\n", j["resume"][line].get<std::string>().c_str());
+    if (j.contains("resume") && j["resume"].contains(line))
+      std::printf("loom-bake: %s\n", j["resume"][line].get<std::string>().c_str());
   std::printf("loom-bake: wrote %s\n", output.c_str());
   std::printf("loom-bake: %d levels, %dx%d bins, %llu micro-patches, %.2f s, %.1f M rays (%.2f M rays/s), peak %.0f MiB\n",
               opt.levels, opt.bins_per_axis, opt.bins_per_axis,
