@@ -244,6 +244,12 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
     const uint64_t n = fi_finished.fetch_add(1, std::memory_order_relaxed) + 1;
     if (options.after_unit) options.after_unit("interreflection", n);
   };
+  std::atomic<uint64_t> bounces_finished{0};
+  fi_work.after_bounce = [&] {
+    checkpoint.save_if_due();
+    if (options.after_unit) options.after_unit("interreflection_bounce", ++bounces_finished);
+  };
+  const int bounces_reused = std::max(fi_work.bounces_done, 0);
   fi.work = &fi_work;
   contents.interreflection_work = &fi_work;
   checkpoint.set_contents(contents);
@@ -329,14 +335,16 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   stats.set("resume/interreflection_reused", interreflection_reused);
   stats.set("resume/interreflection_patches_reused", fi_reused);
   stats.set("resume/interreflection_patches", patches);
+  stats.set("resume/interreflection_bounces_reused", interreflection_reused ? fi.bounces : bounces_reused);
   stats.set("resume/units_reused", bsdf_reused + shadow_reused + fi_reused);
   stats.set("resume/units_total", bsdf_items + 2 * patches);
   if (resumed)
     stats.set("resume/summary",
               fmt::format("resumed from {}: reused {} of {} bsdf items, {} of {} shadow-map patches, {} of {} "
-                          "inter-reflection patches{}",
+                          "inter-reflection patches and {} bounces{}",
                           checkpoint_file.string(), bsdf_reused, bsdf_items, shadow_reused, patches, fi_reused,
-                          patches, interreflection_reused ? " (the phase was complete)" : ""));
+                          patches, interreflection_reused ? fi.bounces : bounces_reused,
+                          interreflection_reused ? " (the phase was complete)" : ""));
   stats.set("checkpoint/saves", checkpoint.saves());
   stats.set("checkpoint/save_s", checkpoint.seconds());
   stats.set("checkpoint/last_bytes", checkpoint.last_bytes());

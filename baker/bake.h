@@ -54,7 +54,8 @@ struct BakeOptions {
   double checkpoint_interval_s = kDefaultCheckpointIntervalS;
   bool resume = false;
   // Tests: called after each work unit ("bsdf" item, "shadow" patch,
-  // "interreflection" patch of its ray-traced first step) finishes,
+  // "interreflection" patch of its ray-traced first step,
+  // "interreflection_bounce" of its micro-radiosity) finishes,
   // with the count finished so far in this run, from any thread.
   std::function<void(std::string_view phase, uint64_t finished)> after_unit;
 };

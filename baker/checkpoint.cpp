@@ -19,7 +19,8 @@ namespace loom::bake {
 namespace {
 
 constexpr char kMagic[8] = {'L', 'O', 'O', 'M', 'C', 'K', 'P', 'T'};
-constexpr uint32_t kTagBsdf = 1, kTagShadow = 2, kTagInterreflection = 3, kTagInterreflectionWork = 4;
+constexpr uint32_t kTagBsdf = 1, kTagShadow = 2, kTagInterreflection = 3, kTagInterreflectionWork = 4,
+                   kTagInterreflectionBounces = 5;
 
 std::string hex64(uint64_t v) { return fmt::format("{:016x}", v); }
 
@@ -336,6 +337,19 @@ Result<Checkpoint> decode_checkpoint(const CheckpointFile& file, const Checkpoin
       if (s.failed() || !s.at_end())
         return Status::error(corrupt(file.path, "its inter-reflection work section has the wrong size"));
       out.interreflection_work = std::move(work);
+    } else if (tag == kTagInterreflectionBounces) {
+      const int32_t bounces_done = s.get<int32_t>();
+      const uint64_t n = s.get<uint64_t>();
+      if (s.failed() || !out.interreflection_work || bounces_done < 0 || n != layout.interreflection_values)
+        return Status::error(corrupt(file.path, "its inter-reflection bounce section does not fit the options"));
+      InterreflectionWork& work = *out.interreflection_work;
+      work.bounces_done = bounces_done;
+      for (std::vector<float>* v : {&work.first_values, &work.first_std_error, &work.radiosity, &work.total}) {
+        v->resize(size_t(v == &work.radiosity ? 2 * n : n));
+        s.get_into(v->data(), v->size());
+      }
+      if (s.failed() || !s.at_end())
+        return Status::error(corrupt(file.path, "its inter-reflection bounce section has the wrong size"));
     } else {
       return Status::error(corrupt(file.path, fmt::format("unknown section {}", tag)));
     }
@@ -428,6 +442,14 @@ std::string encode_checkpoint(const CheckpointContents& c) {
       }
       std::memcpy(out.data() + count_at, &done, sizeof(done));
     });
+    if (w.bounces_done >= 0) {
+      put_section(out, kTagInterreflectionBounces, [&] {
+        put(out, int32_t(w.bounces_done));
+        put(out, uint64_t(w.first_values.size()));
+        for (const std::vector<float>* v : {&w.first_values, &w.first_std_error, &w.radiosity, &w.total})
+          put_span(out, std::span<const float>(*v));
+      });
+    }
   }
   put(out, uint64_t(XXH64(out.data(), out.size(), 0)));
   return out;

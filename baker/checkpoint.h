@@ -17,6 +17,8 @@
 //     3 interreflection: u64 n | n f32 values | n f32 std_error | u64 rays | f64 mean_std_error
 //     4 interreflection step 1 (while the phase runs): u64 patches | u64 bins | u64 done | done x
 //               (u64 patch | u64 rays | bins f32 irradiance | bins f32 variance | 2 x (u64 n | n x (u32 key, u32 count)))
+//     5 interreflection bounces (after 4, once step 3 runs): i32 bounces done | u64 n | n f32 step-2 values |
+//               n f32 step-2 errors | 2n f32 radiosity | n f32 front total
 //   u64 XXH64 (seed 0) of every byte before it.
 // Written whole through AtomicFile, so a kill mid-save leaves the previous
 // checkpoint as it was.

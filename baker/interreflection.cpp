@@ -239,11 +239,21 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
 
   // Step 2: one bounce. For bin k, a ray of i that hit side s of j brings back
   // B = (s lit ? rho_j : tau_j) |E_j|; E'_i is the mean over i's rays.
+  // (Skipped when resuming past it: the work holds its result.)
   Interreflection result;
-  result.values.assign(patch_count * bin_count * 3, 0.0f);
-  result.std_error.assign(patch_count * bin_count * 3, 0.0f);
+  std::vector<float>& values = work->first_values;
+  std::vector<float>& std_error = work->first_std_error;
+  const bool resumed_bounces = work->bounces_done >= 0;
+  if (resumed_bounces && (work->bounces_done > options.bounces || values.size() != patch_count * bin_count * 3 ||
+                          std_error.size() != values.size() || work->radiosity.size() != 2 * values.size() ||
+                          work->total.size() != values.size()))
+    return error("inter-reflection: the work in progress has bounces of another size");
+  if (!resumed_bounces) {
+    values.assign(patch_count * bin_count * 3, 0.0f);
+    std_error.assign(patch_count * bin_count * 3, 0.0f);
+  }
   const double inv_rays = 1.0 / double(ff_rays);
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
+  if (!resumed_bounces) tbb::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
     // Per bin and channel, over i's rays: sum of B, sum of B^2, visibility variance.
     std::vector<double> sum, sum_sq, vis_var;
     for (size_t i = range.begin(); i != range.end(); ++i) {
@@ -285,8 +295,8 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
           const double ray_var = std::max(0.0, sum_sq[at] * inv_rays - mean * mean);
           const double mean_var = ray_var / double(std::max(1, ff_rays - 1));
           const double scale = double(patch.reflectance[c]) / kPiD;
-          result.values[i * bin_count * 3 + at] = float(scale * mean);
-          result.std_error[i * bin_count * 3 + at] = float(scale * std::sqrt(mean_var + vis_var[at]));
+          values[i * bin_count * 3 + at] = float(scale * mean);
+          std_error[i * bin_count * 3 + at] = float(scale * std::sqrt(mean_var + vis_var[at]));
         }
       }
     }
@@ -304,9 +314,16 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
   for (const Patch& p : patches) translucent |= !p.transmittance.is_black();
   if (options.bounces > 1 || translucent) {
     const size_t row = bin_count * 3;
-    std::vector<float> b(2 * patch_count * row, 0.0f), next(2 * patch_count * row, 0.0f);
-    std::vector<float> total(patch_count * row, 0.0f);
-    for (size_t j = 0; j < patch_count; ++j)
+    // b and total live in the work, so that a checkpoint between bounces keeps them.
+    std::vector<float>& b = work->radiosity;
+    std::vector<float>& total = work->total;
+    std::vector<float> next(2 * patch_count * row, 0.0f);
+    if (!resumed_bounces) {
+      b.assign(2 * patch_count * row, 0.0f);
+      total.assign(patch_count * row, 0.0f);
+    }
+    if (!resumed_bounces)
+      for (size_t j = 0; j < patch_count; ++j)
       for (size_t k = 0; k < bin_count; ++k) {
         const float e = irradiance[j * bin_count + k];
         if (e == 0) continue;
@@ -316,8 +333,9 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
           b[(2 * j + 1 - lit) * row + k * 3 + size_t(c)] = patches[j].transmittance[c] * std::fabs(e);
         }
       }
+    work->bounces_done = std::max(work->bounces_done, 0);
     const float inv = float(inv_rays);
-    for (int bounce = 0; bounce < std::max(options.bounces, 1); ++bounce) {
+    for (int bounce = work->bounces_done; bounce < std::max(options.bounces, 1); ++bounce) {
       tbb::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
         std::vector<float> gathered(2 * row);
         for (size_t i = range.begin(); i != range.end(); ++i) {
@@ -337,22 +355,27 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
             const float front = rho * gathered[a] + tau * gathered[row + a];
             next[(2 * i) * row + a] = front;
             next[(2 * i + 1) * row + a] = rho * gathered[row + a] + tau * gathered[a];
-            total[i * row + a] += front;
           }
         }
       });
-      if (interrupted()) return interrupted_status();
+      if (interrupted()) return interrupted_status();  // b and total as after the last whole bounce
+      for (size_t i = 0; i < patch_count; ++i)
+        for (size_t a = 0; a < row; ++a) total[i * row + a] += next[(2 * i) * row + a];
       b.swap(next);
+      work->bounces_done = bounce + 1;
+      if (work->after_bounce) work->after_bounce();
     }
     for (size_t i = 0; i < patch_count; ++i)
       for (size_t a = 0; a < row; ++a) {
-        const float first = result.values[i * row + a];
+        const float first = values[i * row + a];
         const float all = total[i * row + a] * float(kInvPi);
         // The first bounce's error, scaled with the value it grew into.
-        if (first > 0) result.std_error[i * row + a] *= all / first;
-        result.values[i * row + a] = all;
+        if (first > 0) std_error[i * row + a] *= all / first;
+        values[i * row + a] = all;
       }
   }
+  result.values = std::move(values);
+  result.std_error = std::move(std_error);
 
   result.rays = std::accumulate(patch_rays.begin(), patch_rays.end(), uint64_t(0));
   double error_sum = 0;

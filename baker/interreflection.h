@@ -87,6 +87,16 @@ struct InterreflectionWork {
   std::vector<uint8_t> done;                      // [patch]: 1 when done
   // Called by the worker that has just finished (and marked) a patch, from any thread.
   std::function<void()> after_patch;
+  // Steps 2-3 once every patch's step 1 is done (only for more than one
+  // bounce, or translucent patches): -1 until step 3 starts; then the bounces
+  // iterated so far, step 2's values and errors, and the radiosity leaving
+  // each side ([2 patch + side][bin][3]) and the front's sum over bounces
+  // ([patch][bin][3]) after them. bake_interreflection moves the values and
+  // errors into its result at the end.
+  int bounces_done = -1;
+  std::vector<float> first_values, first_std_error, radiosity, total;
+  // Called from the calling thread after each whole bounce (no worker runs then).
+  std::function<void()> after_bounce;
 
   // Sized for `patches` patches and `options`, nothing done.
   static InterreflectionWork empty_for(size_t patches, const InterreflectionOptions& options);
@@ -109,7 +119,8 @@ struct Interreflection {
 // Runs on all cores of the current TBB arena. Errors: options out of range, or
 // a face whose material index is missing or out of range; interrupted_status()
 // soon after a stop is requested (loom::interrupted(), polled every few rays;
-// options.work then holds the patches whose first step is done).
+// options.work then holds the patches whose first step is done, and the
+// bounces done).
 Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const InterreflectionOptions& options);
 
 }  // namespace loom::bake

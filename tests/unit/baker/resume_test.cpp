@@ -138,7 +138,7 @@ TEST_P(ResumeSplit, GivesTheUninterruptedPackByteForByte) {
   // first); nothing after it.
   const std::string phase = split.phase;
   const auto expect_reused = [&](const char* name, uint64_t reused, uint64_t all, int order) {
-    const int stopped_at = phase == "bsdf" ? 0 : phase == "shadow" ? 1 : 2;
+    const int stopped_at = phase == "bsdf" ? 0 : phase == "shadow" ? 1 : phase == "interreflection" ? 2 : 3;
     if (order < stopped_at) {
       EXPECT_EQ(reused, all) << name;
     } else if (order == stopped_at) {
@@ -151,6 +151,8 @@ TEST_P(ResumeSplit, GivesTheUninterruptedPackByteForByte) {
   expect_reused("bsdf", bsdf_reused, bsdf_items, 0);
   expect_reused("shadow", shadow_reused, patches, 1);
   expect_reused("interreflection", fi_reused, patches, 2);
+  // Bounces of the micro-radiosity: --bounces 4 iterates 3.
+  expect_reused("interreflection_bounce", r["interreflection_bounces_reused"].get<uint64_t>(), 3, 3);
   EXPECT_FALSE(r["interreflection_reused"].get<bool>());
   EXPECT_EQ(r["units_reused"].get<uint64_t>(), bsdf_reused + shadow_reused + fi_reused);
   EXPECT_NE(r["summary"].get<std::string>().find("reused"), std::string::npos);
@@ -162,7 +164,9 @@ INSTANTIATE_TEST_SUITE_P(Cases, ResumeSplit,
                                            Split{"shadow_1_to_2_threads", "shadow", 3, 1, 2},
                                            Split{"shadow_2_to_1_threads", "shadow", 7, 2, 1},
                                            Split{"interreflection_1_to_2_threads", "interreflection", 4, 1, 2},
-                                           Split{"interreflection_2_to_1_threads", "interreflection", 9, 2, 1}),
+                                           Split{"interreflection_2_to_1_threads", "interreflection", 9, 2, 1},
+                                           Split{"bounce_1_to_2_threads", "interreflection_bounce", 1, 1, 2},
+                                           Split{"bounce_2_to_1_threads", "interreflection_bounce", 2, 2, 1}),
                          [](const ::testing::TestParamInfo<Split>& param_info) { return std::string(param_info.param.name); });
 
 TEST_F(Resume, ResumingTwiceFromSuccessiveStops) {
