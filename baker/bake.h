@@ -8,8 +8,10 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <optional>
 #include <string>
+#include <string_view>
 
 #include "baker/sample.h"
 #include "common/math.h"
@@ -32,6 +34,9 @@ inline constexpr int kMaxBakeFormFactorRays = 1 << 20;
 // lowered to the machine's physical memory where that is smaller: a bake over
 // it is refused before it allocates, with the estimate.
 inline constexpr uint64_t kMaxBakeBytes = uint64_t(64) << 30;
+// Seconds of work between two checkpoint saves (docs/resume.md), by default.
+inline constexpr double kDefaultCheckpointIntervalS = 60;
+inline constexpr double kMaxCheckpointIntervalS = 7 * 24 * 3600;
 
 struct BakeOptions {
   int levels = 3;
@@ -47,6 +52,18 @@ struct BakeOptions {
   std::optional<Rgb> transmittance_override;
   PrepareOptions prepare;      // micro-patch target, seams, z-range, holes
   bool progress = true;
+  // Checkpoints (baker/checkpoint.h, docs/resume.md): saved to PACK.checkpoint
+  // every checkpoint_interval_s seconds of work (0: never), at the end of the
+  // bsdf and shadow-map phases (when a tenth of the interval has passed since
+  // the last save) and on a stop. `resume`: continue from that
+  // file (without one: bake from the start, stats resume/note says so).
+  double checkpoint_interval_s = kDefaultCheckpointIntervalS;
+  bool resume = false;
+  // Tests: called after each work unit ("bsdf" item, "shadow" patch,
+  // "interreflection" patch of its ray-traced first step,
+  // "interreflection_bounce" of its micro-radiosity) finishes,
+  // with the count finished so far in this run, from any thread.
+  std::function<void(std::string_view phase, uint64_t finished)> after_unit;
 };
 
 // Checks every option's range; the message names the option.
@@ -66,7 +83,10 @@ Status check_bake_memory(const std::string& source, const BakeOptions& options, 
                          uint64_t budget_bytes = 0);
 
 // Bakes `sample_path` into `pack_path`. On failure nothing is written (a previous
-// file at `pack_path` stays as it was). Fills `stats` with rays, rays per second,
+// file at `pack_path` stays as it was). On a stop (loom::interrupted(), polled
+// throughout) it saves the checkpoint and returns interrupted_status(); stats
+// resume/checkpoint_saved then names the file (absent when none could be saved).
+// On success the checkpoint is removed. Fills `stats` with rays, rays per second,
 // time per table, peak memory, preparation figures and error estimates.
 Status bake(const std::filesystem::path& sample_path, const std::filesystem::path& pack_path,
             const BakeOptions& options, Stats& stats);

@@ -11,6 +11,7 @@
 #include "baker/interreflection.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstddef>
 #include <numeric>
@@ -19,6 +20,7 @@
 #include <tbb/parallel_for.h>
 
 #include "common/bins.h"
+#include "common/interrupt.h"
 #include "common/rng.h"
 #include "common/sampling.h"
 
@@ -42,11 +44,7 @@ struct Patch {
   }
 };
 
-// One (patch, side) that form-factor rays of a patch hit, and how many did.
-struct Tally {
-  uint32_t key;  // 2 * patch + side (0 front, 1 back)
-  uint32_t count;
-};
+using Tally = FormFactorHits;
 
 Status check_options(const InterreflectionOptions& options) {
   if (options.bins_per_axis < kMinBinsPerAxis || options.bins_per_axis > kMaxBinsPerAxis)
@@ -100,6 +98,31 @@ uint64_t interreflection_memory_bytes(const InterreflectionOptions& options, uin
   return patch_count * (bin_count * floats_per_bin * sizeof(float) + hit_list + sizeof(Patch) + sizeof(uint64_t));
 }
 
+InterreflectionWork InterreflectionWork::empty_for(size_t patches, const InterreflectionOptions& options) {
+  InterreflectionWork work;
+  work.bin_count = size_t(2) * size_t(options.bins_per_axis) * size_t(options.bins_per_axis);
+  work.hits.resize(2 * patches);
+  work.irradiance.assign(patches * work.bin_count, 0.0f);
+  work.irradiance_var.assign(patches * work.bin_count, 0.0f);
+  work.rays.assign(patches, 0);
+  work.done.assign(patches, 0);
+  return work;
+}
+
+bool InterreflectionWork::is_done(size_t patch) const {
+  return std::atomic_ref<uint8_t>(const_cast<uint8_t&>(done[patch])).load(std::memory_order_acquire) != 0;
+}
+
+void InterreflectionWork::mark_done(size_t patch) {
+  std::atomic_ref<uint8_t>(done[patch]).store(1, std::memory_order_release);
+}
+
+size_t InterreflectionWork::done_count() const {
+  size_t count = 0;
+  for (size_t patch = 0; patch < patches(); ++patch) count += is_done(patch) ? 1 : 0;
+  return count;
+}
+
 Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const InterreflectionOptions& options) {
   LOOM_RETURN_IF_ERROR(check_options(options));
   auto made = make_patches(scene.sample().mesh);
@@ -119,19 +142,38 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
   // side is lit, < 0 the back. irradiance_var: its estimate's variance.
   // tallies[2 i + side]: what side `side` of patch i sees (the back only when
   // bouncing more than once or when i transmits).
-  std::vector<std::vector<Tally>> tallies(2 * patch_count);
-  std::vector<float> irradiance(patch_count * bin_count, 0.0f);
-  std::vector<float> irradiance_var(patch_count * bin_count, 0.0f);
-  std::vector<uint64_t> patch_rays(patch_count, 0);
+  InterreflectionWork local_work;
+  InterreflectionWork* work = options.work;
+  if (work == nullptr) {
+    local_work = InterreflectionWork::empty_for(patch_count, options);
+    work = &local_work;
+  } else if (work->bin_count != bin_count || work->done.size() != patch_count ||
+             work->hits.size() != 2 * patch_count || work->irradiance.size() != patch_count * bin_count ||
+             work->irradiance_var.size() != patch_count * bin_count || work->rays.size() != patch_count) {
+    return error("inter-reflection: the work in progress was sized for another sample or bin count");
+  }
+  for (const std::vector<Tally>& list : work->hits)
+    for (const Tally& t : list)
+      if (t.key >= 2 * patch_count)
+        return error("inter-reflection: the work in progress names patch {} of {}", t.key / 2, patch_count);
+  std::vector<std::vector<Tally>>& tallies = work->hits;
+  std::vector<float>& irradiance = work->irradiance;
+  std::vector<float>& irradiance_var = work->irradiance_var;
+  std::vector<uint64_t>& patch_rays = work->rays;
+  if (options.progress) options.progress->advance(work->done_count());
 
   // Step 1: form-factor hit lists (geometry only) and direct irradiance per bin.
   tbb::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
     enable_flush_denormals();
     std::vector<uint32_t> keys;
     for (size_t i = range.begin(); i != range.end(); ++i) {
+      if (work->is_done(i)) continue;
+      if (interrupted()) return;
       const Patch& patch = patches[i];
       if (patch.degenerate) {  // no area: it is never hit and leaves no radiance
+        work->mark_done(i);
         if (options.progress) options.progress->advance();
+        if (work->after_patch) work->after_patch();
         continue;
       }
       uint64_t rays = 0;
@@ -144,6 +186,11 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
         const float sign = side == 0 ? 1.0f : -1.0f;
         keys.clear();
         for (int r = 0; r < ff_rays; ++r) {
+          if (r % 64 == 63 && interrupted()) {  // leave the patch undone, as it was
+            tallies[2 * i].clear();
+            tallies[2 * i + 1].clear();
+            return;
+          }
           const Vec3 origin = patch.point(ff_rng) + patch.normal * (sign * eps);
           const float u1 = ff_rng.uniform(), u2 = ff_rng.uniform();
           Vec3 local = sample_cosine_hemisphere(u1, u2);
@@ -170,6 +217,13 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
 
       Rng vis_rng(options.seed ^ kVisibilitySalt, i);
       for (size_t k = 0; k < bin_count; ++k) {
+        if (interrupted()) {  // leave the patch undone, as it was
+          tallies[2 * i].clear();
+          tallies[2 * i + 1].clear();
+          std::fill_n(irradiance.begin() + std::ptrdiff_t(i * bin_count), bin_count, 0.0f);
+          std::fill_n(irradiance_var.begin() + std::ptrdiff_t(i * bin_count), bin_count, 0.0f);
+          return;
+        }
         const Vec3 w = light_dirs[k];
         const float cos_nw = dot(patch.normal, w);
         if (cos_nw == 0) continue;  // edge-on: no irradiance on either side
@@ -185,20 +239,34 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
         irradiance_var[i * bin_count + k] = float(v_var * double(cos_nw) * double(cos_nw));
       }
       patch_rays[i] = rays;
+      work->mark_done(i);
       if (options.progress) options.progress->advance();
+      if (work->after_patch) work->after_patch();
     }
   });
+  if (interrupted()) return interrupted_status();
 
   // Step 2: one bounce. For bin k, a ray of i that hit side s of j brings back
   // B = (s lit ? rho_j : tau_j) |E_j|; E'_i is the mean over i's rays.
+  // (Skipped when resuming past it: the work holds its result.)
   Interreflection result;
-  result.values.assign(patch_count * bin_count * 3, 0.0f);
-  result.std_error.assign(patch_count * bin_count * 3, 0.0f);
+  std::vector<float>& values = work->first_values;
+  std::vector<float>& std_error = work->first_std_error;
+  const bool resumed_bounces = work->bounces_done >= 0;
+  if (resumed_bounces && (work->bounces_done > options.bounces || values.size() != patch_count * bin_count * 3 ||
+                          std_error.size() != values.size() || work->radiosity.size() != 2 * values.size() ||
+                          work->total.size() != values.size()))
+    return error("inter-reflection: the work in progress has bounces of another size");
+  if (!resumed_bounces) {
+    values.assign(patch_count * bin_count * 3, 0.0f);
+    std_error.assign(patch_count * bin_count * 3, 0.0f);
+  }
   const double inv_rays = 1.0 / double(ff_rays);
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
+  if (!resumed_bounces) tbb::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
     // Per bin and channel, over i's rays: sum of B, sum of B^2, visibility variance.
     std::vector<double> sum, sum_sq, vis_var;
     for (size_t i = range.begin(); i != range.end(); ++i) {
+      if (interrupted()) return;
       const Patch& patch = patches[i];
       const std::vector<Tally>& list = tallies[2 * i];
       if (patch.degenerate || list.empty()) continue;
@@ -236,12 +304,13 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
           const double ray_var = std::max(0.0, sum_sq[at] * inv_rays - mean * mean);
           const double mean_var = ray_var / double(std::max(1, ff_rays - 1));
           const double scale = double(patch.reflectance[c]) / kPiD;
-          result.values[i * bin_count * 3 + at] = float(scale * mean);
-          result.std_error[i * bin_count * 3 + at] = float(scale * std::sqrt(mean_var + vis_var[at]));
+          values[i * bin_count * 3 + at] = float(scale * mean);
+          std_error[i * bin_count * 3 + at] = float(scale * std::sqrt(mean_var + vis_var[at]));
         }
       }
     }
   });
+  if (interrupted()) return interrupted_status();
 
   // Transmission and further bounces (options.bounces > 1, or translucent
   // patches): micro-radiosity iterated on the same tallies. B[2 j + side] is
@@ -254,9 +323,16 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
   for (const Patch& p : patches) translucent |= !p.transmittance.is_black();
   if (options.bounces > 1 || translucent) {
     const size_t row = bin_count * 3;
-    std::vector<float> b(2 * patch_count * row, 0.0f), next(2 * patch_count * row, 0.0f);
-    std::vector<float> total(patch_count * row, 0.0f);
-    for (size_t j = 0; j < patch_count; ++j)
+    // b and total live in the work, so that a checkpoint between bounces keeps them.
+    std::vector<float>& b = work->radiosity;
+    std::vector<float>& total = work->total;
+    std::vector<float> next(2 * patch_count * row, 0.0f);
+    if (!resumed_bounces) {
+      b.assign(2 * patch_count * row, 0.0f);
+      total.assign(patch_count * row, 0.0f);
+    }
+    if (!resumed_bounces)
+      for (size_t j = 0; j < patch_count; ++j)
       for (size_t k = 0; k < bin_count; ++k) {
         const float e = irradiance[j * bin_count + k];
         if (e == 0) continue;
@@ -266,11 +342,13 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
           b[(2 * j + 1 - lit) * row + k * 3 + size_t(c)] = patches[j].transmittance[c] * std::fabs(e);
         }
       }
+    work->bounces_done = std::max(work->bounces_done, 0);
     const float inv = float(inv_rays);
-    for (int bounce = 0; bounce < std::max(options.bounces, 1); ++bounce) {
+    for (int bounce = work->bounces_done; bounce < std::max(options.bounces, 1); ++bounce) {
       tbb::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
         std::vector<float> gathered(2 * row);
         for (size_t i = range.begin(); i != range.end(); ++i) {
+          if (interrupted()) return;
           std::fill(gathered.begin(), gathered.end(), 0.0f);
           for (size_t side = 0; side < 2; ++side)
             for (const Tally& t : tallies[2 * i + side]) {
@@ -286,21 +364,27 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
             const float front = rho * gathered[a] + tau * gathered[row + a];
             next[(2 * i) * row + a] = front;
             next[(2 * i + 1) * row + a] = rho * gathered[row + a] + tau * gathered[a];
-            total[i * row + a] += front;
           }
         }
       });
+      if (interrupted()) return interrupted_status();  // b and total as after the last whole bounce
+      for (size_t i = 0; i < patch_count; ++i)
+        for (size_t a = 0; a < row; ++a) total[i * row + a] += next[(2 * i) * row + a];
       b.swap(next);
+      work->bounces_done = bounce + 1;
+      if (work->after_bounce) work->after_bounce();
     }
     for (size_t i = 0; i < patch_count; ++i)
       for (size_t a = 0; a < row; ++a) {
-        const float first = result.values[i * row + a];
+        const float first = values[i * row + a];
         const float all = total[i * row + a] * float(kInvPi);
         // The first bounce's error, scaled with the value it grew into.
-        if (first > 0) result.std_error[i * row + a] *= all / first;
-        result.values[i * row + a] = all;
+        if (first > 0) std_error[i * row + a] *= all / first;
+        values[i * row + a] = all;
       }
   }
+  result.values = std::move(values);
+  result.std_error = std::move(std_error);
 
   result.rays = std::accumulate(patch_rays.begin(), patch_rays.end(), uint64_t(0));
   double error_sum = 0;

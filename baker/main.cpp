@@ -113,6 +113,12 @@ int main(int argc, char** argv) {
   app.add_option("--texture", texture_name, "With --for-scene: the scene's name for this sample's texture");
   bool quiet = false;
   app.add_flag("-q,--quiet", quiet, "No progress bars");
+  app.add_flag("--resume", opt.resume,
+               "Continue from OUTPUT.checkpoint (saved periodically and on Ctrl-C; same sample and options); "
+               "without one, bake from the start (docs/resume.md)");
+  app.add_option("--checkpoint-interval", opt.checkpoint_interval_s,
+                 fmt::format("Seconds of work between checkpoint saves to OUTPUT.checkpoint (0 = none; default {:g})",
+                             loom::bake::kDefaultCheckpointIntervalS));
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -138,7 +144,23 @@ int main(int argc, char** argv) {
   g_pending = {output};
   if (!stats_path.empty()) g_pending.push_back(stats_path);
   loom::Stats stats;
-  if (loom::Status s = loom::bake::bake(sample, output, opt, stats); !s) return fail(s.message());
+  if (loom::Status s = loom::bake::bake(sample, output, opt, stats); !s) {
+    if (!loom::interrupted()) return fail(s.message());
+    // Stopped: what was and was not written, then where the work done went.
+    const auto& j = stats.json();
+    const auto saved = j.find("resume");
+    std::string checkpoint;
+    if (saved != j.end() && saved->contains("checkpoint_saved"))
+      checkpoint = fmt::format("the work done is saved in {}: run the same command with --resume to continue",
+                               (*saved)["checkpoint_saved"].get<std::string>());
+    else if (saved != j.end() && saved->contains("checkpoint_error"))
+      checkpoint = fmt::format("no checkpoint was saved ({})", (*saved)["checkpoint_error"].get<std::string>());
+    else
+      checkpoint = fmt::format("no checkpoint was saved{}", opt.checkpoint_interval_s > 0 ? "" : " (--checkpoint-interval 0)");
+    std::fprintf(stderr, "loom-bake: %s; %s\n", loom::interrupted_message(g_written, g_pending).c_str(),
+                 checkpoint.c_str());
+    return loom::interrupted_exit_code();
+  }
   g_written = {output};
   std::erase(g_pending, output);
   if (!stats_path.empty()) {
@@ -149,6 +171,9 @@ int main(int argc, char** argv) {
   }
   if (loom::interrupted()) return fail("");
   const auto& j = stats.json();
+  for (const char* line : {"summary", "note"})
+    if (j.contains("resume") && j["resume"].contains(line))
+      std::printf("loom-bake: %s\n", j["resume"][line].get<std::string>().c_str());
   std::printf("loom-bake: wrote %s\n", output.c_str());
   std::printf("loom-bake: %d levels, %dx%d bins, %llu micro-patches, %.2f s, %.1f M rays (%.2f M rays/s), peak %.0f MiB\n",
               opt.levels, opt.bins_per_axis, opt.bins_per_axis,

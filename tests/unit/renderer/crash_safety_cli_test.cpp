@@ -341,7 +341,7 @@ TEST_F(CrashSafetyCli, SigintDuringABakeExits130AndKeepsThePreviousPack) {
 // tables. It needs the bake loops to poll interrupted() (the resume branch's
 // work in goniophotometer.cpp / shadow_maps.cpp / interreflection.cpp); enable it
 // (drop DISABLED_) once that is merged.
-TEST_F(CrashSafetyCli, DISABLED_SigintDuringBakeTablesStopsWithinASecond) {
+TEST_F(CrashSafetyCli, SigintDuringBakeTablesStopsWithinASecond) {
   const std::string previous = read_text(pack());
   // About 3 s of CPU in the BSDF tables; the signal comes 1 s in.
   const std::vector<std::string> args{kGrid.string(), "-o", pack().string(), "--levels", "2", "--bins", "8",
