@@ -337,10 +337,7 @@ TEST_F(CrashSafetyCli, SigintDuringABakeExits130AndKeepsThePreviousPack) {
   expect_clean_sigint(kBake, args, 0.3, kHangSeconds, "loom-bake", pack().string(), {{"grid.btfpack", previous}});
 }
 
-// The bound for a bake: a stop within a second in the middle of the BSDF
-// tables. It needs the bake loops to poll interrupted() (the resume branch's
-// work in goniophotometer.cpp / shadow_maps.cpp / interreflection.cpp); enable it
-// (drop DISABLED_) once that is merged.
+// The bound for a bake: a stop within a second in the middle of the BSDF tables.
 TEST_F(CrashSafetyCli, SigintDuringBakeTablesStopsWithinASecond) {
   const std::string previous = read_text(pack());
   // About 3 s of CPU in the BSDF tables; the signal comes 1 s in.
