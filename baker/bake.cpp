@@ -119,6 +119,7 @@ BakeMemory estimate_bake_memory(const BakeOptions& options, uint64_t micro_patch
   m.bsdf_bytes = bsdf_memory_bytes(gonio_options(options));
   m.shadow_bytes = shadow_maps_memory_bytes(shadow_options(options), micro_patches);
   m.interreflection_bytes = interreflection_memory_bytes(interreflection_options(options), micro_patches);
+  if (options.checkpoint_interval_s > 0) m.checkpoint_bytes = std::max(m.bsdf_bytes, m.interreflection_bytes);
   return m;
 }
 
@@ -128,10 +129,12 @@ Status check_bake_memory(const std::string& source, const BakeOptions& options, 
   const BakeMemory m = estimate_bake_memory(options, micro_patches);
   if (m.total() <= budget) return Status::ok();
   return error("{}: --levels {} --bins {} with {} micro-patches would need an estimated {:.1f} GiB (BSDF tables "
-               "{:.1f}, shadow maps {:.1f}, F_i {:.1f}), more than the {:.1f} GiB limit (this machine's memory, at "
-               "most {} GiB); lower --levels, --bins, --microfacets or --form-factor-rays",
+               "{:.1f}, shadow maps {:.1f}, F_i {:.1f}, checkpoint saves {:.1f}), more than the {:.1f} GiB limit "
+               "(this machine's memory, at most {} GiB); lower --levels, --bins, --microfacets or "
+               "--form-factor-rays",
                source, options.levels, options.bins_per_axis, micro_patches, gib(m.total()), gib(m.bsdf_bytes),
-               gib(m.shadow_bytes), gib(m.interreflection_bytes), gib(budget), kMaxBakeBytes >> 30);
+               gib(m.shadow_bytes), gib(m.interreflection_bytes), gib(m.checkpoint_bytes), gib(budget),
+               kMaxBakeBytes >> 30);
 }
 
 Status bake(const std::filesystem::path& sample_path, const std::filesystem::path& pack_path,

@@ -74,7 +74,10 @@ struct BakeMemory {
   uint64_t bsdf_bytes = 0;             // BRDF/BTDF/transparency tables and per-item tallies
   uint64_t shadow_bytes = 0;           // self-shadow bit maps
   uint64_t interreflection_bytes = 0;  // F_i and its working buffers
-  uint64_t total() const { return bsdf_bytes + shadow_bytes + interreflection_bytes; }
+  // A checkpoint save builds its file in memory (docs/resume.md): at most the
+  // larger of the BSDF work and the F_i state; 0 with checkpoints off.
+  uint64_t checkpoint_bytes = 0;
+  uint64_t total() const { return bsdf_bytes + shadow_bytes + interreflection_bytes + checkpoint_bytes; }
 };
 BakeMemory estimate_bake_memory(const BakeOptions& options, uint64_t micro_patches);
 // Refuses (naming `source`, the estimate and the options to lower) a bake whose

@@ -67,7 +67,12 @@ TEST(BakeInputMatrix, MemoryEstimateAddsUpItsParts) {
   // F_i alone holds values and standard errors: patches x 128 sphere bins x 6 floats.
   EXPECT_GE(m.interreflection_bytes, patches * 128 * 6 * sizeof(float));
   EXPECT_GT(m.shadow_bytes, 0u);
-  EXPECT_EQ(m.total(), m.bsdf_bytes + m.shadow_bytes + m.interreflection_bytes);
+  // A checkpoint save's in-memory copy: the larger of the two big parts; none with checkpoints off.
+  EXPECT_EQ(m.checkpoint_bytes, std::max(m.bsdf_bytes, m.interreflection_bytes));
+  EXPECT_EQ(m.total(), m.bsdf_bytes + m.shadow_bytes + m.interreflection_bytes + m.checkpoint_bytes);
+  BakeOptions no_checkpoints = o;
+  no_checkpoints.checkpoint_interval_s = 0;
+  EXPECT_EQ(estimate_bake_memory(no_checkpoints, patches).checkpoint_bytes, 0u);
   // Linear in the patch count beyond the tables.
   const BakeMemory twice = estimate_bake_memory(o, 2 * patches);
   EXPECT_EQ(twice.bsdf_bytes, m.bsdf_bytes);
