@@ -51,7 +51,10 @@ if(LOOM_SANITIZE STREQUAL "address")
     -fno-sanitize-recover=all)
   target_link_options(loom_warnings INTERFACE -fsanitize=address,undefined)
 elseif(LOOM_SANITIZE STREQUAL "thread")
-  target_compile_options(loom_warnings INTERFACE -fsanitize=thread -fno-omit-frame-pointer)
+  # oneTBB's header templates (tbb::detail) are left uninstrumented: their tasks are
+  # handed between threads inside the uninstrumented libtbb (tests/sanitizers/).
+  target_compile_options(loom_warnings INTERFACE -fsanitize=thread -fno-omit-frame-pointer
+    -fsanitize-ignorelist=${PROJECT_SOURCE_DIR}/tests/sanitizers/tsan-ignorelist.txt)
   target_link_options(loom_warnings INTERFACE -fsanitize=thread)
 elseif(NOT LOOM_SANITIZE STREQUAL "")
   message(FATAL_ERROR "LOOM_SANITIZE must be address, thread or empty, not '${LOOM_SANITIZE}'")

@@ -29,7 +29,6 @@
 #include "baker/goniophotometer.h"
 
 #include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
 #include <xmmintrin.h>
 
 #include <algorithm>
@@ -38,6 +37,7 @@
 
 #include "common/bins.h"
 #include "common/check.h"
+#include "common/parallel.h"
 #include "common/rng.h"
 #include "common/sampling.h"
 #include "common/stats.h"
@@ -519,7 +519,7 @@ Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& opt
   const uint64_t items_per_side = uint64_t(gonio.cells()) * uint64_t(gonio.cells()) * uint64_t(gonio.bin_count());
   const uint64_t items = 2 * items_per_side;
   std::vector<ItemTally> tallies(items);
-  tbb::parallel_for(tbb::blocked_range<uint64_t>(0, items, 1), [&](const tbb::blocked_range<uint64_t>& range) {
+  loom::parallel_for(tbb::blocked_range<uint64_t>(0, items, 1), [&](const tbb::blocked_range<uint64_t>& range) {
     const ScopedFlushDenormals flush;
     for (uint64_t item = range.begin(); item != range.end(); ++item) {
       gonio.run_item(item, tallies[item]);

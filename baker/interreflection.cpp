@@ -16,9 +16,9 @@
 #include <numeric>
 
 #include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
 
 #include "common/bins.h"
+#include "common/parallel.h"
 #include "common/rng.h"
 #include "common/sampling.h"
 
@@ -116,7 +116,7 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
   std::vector<uint64_t> patch_rays(patch_count, 0);
 
   // Step 1: form-factor hit lists (geometry only) and direct irradiance per bin.
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
+  loom::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
     enable_flush_denormals();
     std::vector<uint32_t> keys;
     for (size_t i = range.begin(); i != range.end(); ++i) {
@@ -186,7 +186,7 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
   result.values.assign(patch_count * bin_count * 3, 0.0f);
   result.std_error.assign(patch_count * bin_count * 3, 0.0f);
   const double inv_rays = 1.0 / double(ff_rays);
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
+  loom::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
     // Per bin and channel, over i's rays: sum of B, sum of B^2, visibility variance.
     std::vector<double> sum, sum_sq, vis_var;
     for (size_t i = range.begin(); i != range.end(); ++i) {
@@ -259,7 +259,7 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
       }
     const float inv = float(inv_rays);
     for (int bounce = 0; bounce < std::max(options.bounces, 1); ++bounce) {
-      tbb::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
+      loom::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
         std::vector<float> gathered(2 * row);
         for (size_t i = range.begin(); i != range.end(); ++i) {
           std::fill(gathered.begin(), gathered.end(), 0.0f);

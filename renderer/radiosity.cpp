@@ -7,11 +7,11 @@
 
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
-#include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
 #include "common/bins.h"
 #include "common/mesh.h"
+#include "common/parallel.h"
 #include "common/rng.h"
 #include "formats/pack.h"
 #include "renderer/camera.h"
@@ -334,7 +334,7 @@ class RadiositySolver {
 
   void gather() {
     gathered.assign(rad_.size(), Rgb());
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, nodes_.size()), [&](const tbb::blocked_range<size_t>& range) {
+    loom::parallel_for(tbb::blocked_range<size_t>(0, nodes_.size()), [&](const tbb::blocked_range<size_t>& range) {
       for (size_t n = range.begin(); n != range.end(); ++n) {
         const Node& node = nodes_[n];
         Rgb* g = &gathered[node.offset];
@@ -451,7 +451,7 @@ class RadiositySolver {
 
   double push_pull_all(float floor) {
     tbb::enumerable_thread_specific<double> changes(0.0);
-    tbb::parallel_for(tbb::blocked_range<uint32_t>(0, uint32_t(sol_.patch_count_)),
+    loom::parallel_for(tbb::blocked_range<uint32_t>(0, uint32_t(sol_.patch_count_)),
                       [&](const tbb::blocked_range<uint32_t>& range) {
                         double& change = changes.local();
                         std::vector<Rgb> zero;
@@ -797,7 +797,7 @@ class RadiositySolver {
 
   void gather_clusters() {
     // Patches receiving from clusters (or patches into clusters' alpha-links).
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, nodes_.size()), [&](const tbb::blocked_range<size_t>& range) {
+    loom::parallel_for(tbb::blocked_range<size_t>(0, nodes_.size()), [&](const tbb::blocked_range<size_t>& range) {
       for (size_t n = range.begin(); n != range.end(); ++n) {
         if (n >= cluster_in.size() || cluster_in[n].empty()) continue;
         Rgb* g = &gathered[nodes_[n].offset];
@@ -830,7 +830,7 @@ class RadiositySolver {
         ++end_depth;
       }
       starts.push_back(end_depth);
-      tbb::parallel_for(size_t(0), starts.size() - 1, [&](size_t g) {
+      loom::parallel_for(size_t(0), starts.size() - 1, [&](size_t g) {
         for (size_t li = starts[g]; li < starts[g + 1]; ++li) {
           const ClusterLink& l = cluster_rx[li];
           const Rgb i = emitter_intensity(l) * l.geom[0];
@@ -1283,7 +1283,7 @@ Image render_radiosity_preview(const RadiositySolution& solution, const SceneCam
   const PinholeCamera cam(camera, width, height);
   const int cells = std::max(grid, 1);
   const auto& nodes = solution.nodes_;
-  tbb::parallel_for(tbb::blocked_range<int>(0, height), [&](const tbb::blocked_range<int>& rows) {
+  loom::parallel_for(tbb::blocked_range<int>(0, height), [&](const tbb::blocked_range<int>& rows) {
     enable_flush_denormals();
     for (int y = rows.begin(); y != rows.end(); ++y)
       for (int x = 0; x < width; ++x) {
