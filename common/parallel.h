@@ -24,8 +24,7 @@
 #endif
 
 #if defined(LOOM_TSAN)
-extern "C" void __tsan_acquire(void* addr);  // NOLINT(bugprone-reserved-identifier): TSan's own interface
-extern "C" void __tsan_release(void* addr);  // NOLINT(bugprone-reserved-identifier): TSan's own interface
+#include <sanitizer/tsan_interface.h>  // __tsan_acquire, __tsan_release
 #endif
 
 namespace loom {
