@@ -98,7 +98,7 @@ int HemisphereBins::bin_of(Vec3 dir_local, Side* side) const {
 }
 
 int HemisphereBins::sphere_bin_of(Vec3 dir_local) const {
-  Side side;
+  Side side = Side::kFront;
   const int bin = bin_of(dir_local, &side);
   return static_cast<int>(side) * count() + bin;
 }
@@ -119,7 +119,7 @@ Vec3 HemisphereBins::direction(int bin, Side side, float u, float v) const {
     constexpr double kNearEdge = 1e-4;
     const bool near_edge = std::min(du, 1 - du) < kNearEdge || std::min(dv, 1 - dv) < kNearEdge;
     if (!near_edge || attempt == 8) break;
-    Side got_side;
+    Side got_side = Side::kFront;
     if (bin_of(dir, &got_side) == bin && got_side == side) break;
     du = 0.5 + (du - 0.5) * (1 - kNearEdge);
     dv = 0.5 + (dv - 0.5) * (1 - kNearEdge);
