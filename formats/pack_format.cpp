@@ -21,7 +21,8 @@ bool valid_kind(BlobKind kind) { return static_cast<int>(kind) < kBlobKindCount;
 }  // namespace
 
 std::string_view blob_kind_name(BlobKind kind) {
-  return valid_kind(kind) ? kKindNames[static_cast<size_t>(kind)] : "unknown";
+  if (!valid_kind(kind)) return "unknown";
+  return kKindNames[static_cast<size_t>(kind)];
 }
 
 std::optional<BlobKind> blob_kind_from_name(std::string_view name) {
@@ -32,7 +33,8 @@ std::optional<BlobKind> blob_kind_from_name(std::string_view name) {
 
 std::string_view dtype_name(DType dtype) {
   const auto i = static_cast<size_t>(dtype);
-  return i < kDTypeNames.size() ? kDTypeNames[i] : "unknown";
+  if (i >= kDTypeNames.size()) return "unknown";
+  return kDTypeNames[i];
 }
 
 uint64_t dtype_size(DType dtype) {
