@@ -310,10 +310,12 @@ void Goniophotometer::run_item(uint64_t item, ItemTally& result) const {
     double su, sv, du, dv;
     if (k < strata) {
       const int ds = static_cast<int>(direction_stratum[size_t(k)]);
-      su = ((k % m) + rng.uniform_double()) / m;
-      sv = ((k / m) + rng.uniform_double()) / m;
-      du = ((ds % m) + rng.uniform_double()) / m;
-      dv = ((ds / m) + rng.uniform_double()) / m;
+      // Stratum (column, row) of the position and of the direction in the m x m grids.
+      const int k_col = k % m, k_row = k / m, ds_col = ds % m, ds_row = ds / m;
+      su = (k_col + rng.uniform_double()) / m;
+      sv = (k_row + rng.uniform_double()) / m;
+      du = (ds_col + rng.uniform_double()) / m;
+      dv = (ds_row + rng.uniform_double()) / m;
     } else {
       su = rng.uniform_double();
       sv = rng.uniform_double();
