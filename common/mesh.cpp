@@ -400,7 +400,7 @@ Result<Mesh> load_obj_unguarded(const fs::path& path) {
   const bool parsed = tinyobj::LoadObj(&attrib, &shapes, &tiny_materials, &warn, &err, &stream,
                                        &mtl_reader, /*triangulate=*/false,
                                        /*default_vcols_fallback=*/false);
-  LOOM_RETURN_IF_ERROR(mtl_reader.status());
+  if (const Status& mtl = mtl_reader.status(); !mtl) return mtl;
   if (!parsed || !err.empty())
     return error("{}: tinyobjloader could not read it: {}", file, one_line(err.empty() ? warn : err));
   if (warn.find("Failed to load material file") != std::string::npos)
