@@ -141,7 +141,7 @@ class Parser {
     const std::string where = "/materials";
     if (!j.is_object()) return fail(where, fmt::format("expected an object of named materials, found {}", type_name(j)));
     for (const auto& [name, m] : j.items()) {
-      const std::string at = where + "/" + name;
+      const std::string at = fmt::format("{}/{}", where, name);
       if (!m.is_object()) return fail(at, fmt::format("expected an object, found {}", type_name(m)));
       LOOM_RETURN_IF_ERROR(expect_keys(m, at, {"albedo", "emission"}));
       if (!m.contains("albedo")) return fail(at, "missing \"albedo\"; expected [r, g, b] in [0, 1]");
@@ -165,7 +165,7 @@ class Parser {
     const std::string where = "/textures";
     if (!j.is_object()) return fail(where, fmt::format("expected an object of named textures, found {}", type_name(j)));
     for (const auto& [name, t] : j.items()) {
-      const std::string at = where + "/" + name;
+      const std::string at = fmt::format("{}/{}", where, name);
       if (!t.is_object()) return fail(at, fmt::format("expected an object, found {}", type_name(t)));
       LOOM_RETURN_IF_ERROR(expect_keys(t, at, {"pack"}));
       if (!t.contains("pack")) return fail(at, "missing \"pack\"; expected the path of a .btfpack file");
