@@ -291,7 +291,7 @@ Status Gatherer::open() {
     if (node.first_child < 0) continue;
     float lo = std::numeric_limits<float>::infinity(), hi = 0, mean = 0;
     for (int c = 0; c < 4; ++c) {
-      const RadiosityNode& child = nodes_[size_t(node.first_child + c)];
+      const RadiosityNode& child = nodes_[size_t(node.first_child) + size_t(c)];
       const float b = child.exitance[0].mean() + child.exitance[1].mean();
       lo = std::min(lo, b);
       hi = std::max(hi, b);
@@ -523,7 +523,7 @@ void Gatherer::interpolate(const RadiosityNode& leaf, const LeafGather& g, Vec2 
   while (cell->first_child >= 0) {
     const int h = cell->size / 2;
     const int child = (gu >= float(cell->i + h) ? 1 : 0) + (gv >= float(cell->j + h) ? 2 : 0);
-    cell = &g.cells[size_t(cell->first_child + child)];
+    cell = &g.cells[size_t(cell->first_child) + size_t(child)];
   }
   const float s = std::clamp((gu - float(cell->i)) / float(cell->size), 0.0f, 1.0f);
   const float t = std::clamp((gv - float(cell->j)) / float(cell->size), 0.0f, 1.0f);
@@ -638,7 +638,7 @@ Rgb Gatherer::shade_textured(uint32_t patch, const Hit& hit, const Ray& ray, flo
   use.level_weight[size_t(l0)] += double(1 - f);
   if (f > 0) {
     l += shade_level(leaf, tx, l0 + 1, uv, ray.dir, incoming, t1) * f;
-    use.level_weight[size_t(l0 + 1)] += double(f);
+    use.level_weight[size_t(l0) + 1] += double(f);
   }
   const float transparency = t0 * (1 - f) + t1 * f;
   if (transparency > 1e-4f && depth + 1 < kMaxBehind) {
@@ -711,7 +711,7 @@ Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float spread, int de
     const Vec3 facing_local = to_local(leaf, facing);
     const Rgb rho = tx.reflectance[tri] * kInvPi, tau = tx.transmittance[tri] * kInvPi;
     const bool fi = options_.interreflection && front_seen && tx.interreflection.patch_count() > tri;
-    const auto sphere = size_t(2 * tx.tables->count);
+    const auto sphere = 2 * size_t(tx.tables->count);
     const uint64_t* bits = shadows ? tx.shadows.words().data() + size_t(tri) * tx.shadows.words_per_patch() : nullptr;
     const float* f = fi ? tx.interreflection.data().data() + size_t(tri) * sphere * 3 : nullptr;
     // Sums over the incoming bins of the mean radiance times the bin's
