@@ -1235,7 +1235,7 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
     incoming_power += double(leaf.area) * double((leaf.irradiance[0] + leaf.irradiance[1]).mean());
   }
   uint64_t link_bytes = 0;
-  for (const auto& l : solver.links) link_bytes += l.capacity() * sizeof(Link) + sizeof(l);
+  for (const auto& l : solver.links) link_bytes += l.capacity() * sizeof(Link) + sizeof(std::vector<Link>);
   const uint64_t node_bytes = sol.nodes_.capacity() * sizeof(Node);
   const uint64_t radiance_bytes = sol.radiance_.capacity() * sizeof(Rgb) * 2;  // radiances and gathered
 
@@ -1289,8 +1289,9 @@ Image render_radiosity_preview(const RadiositySolution& solution, const SceneCam
       for (int x = 0; x < width; ++x) {
         Rgb sum;
         for (int s = 0; s < cells * cells; ++s) {
-          const float px = float(x) + (float(s % cells) + 0.5f) / float(cells);
-          const float py = float(y) + (float(s / cells) + 0.5f) / float(cells);
+          const int sub_x = s % cells, sub_y = s / cells;  // sub-pixel cell
+          const float px = float(x) + (float(sub_x) + 0.5f) / float(cells);
+          const float py = float(y) + (float(sub_y) + 0.5f) / float(cells);
           Ray ray = cam.ray(px, py);
           const float step = 1e-5f * solution.scale_ / std::max(length(ray.dir), 1e-30f);
           float throughput = 1;
