@@ -15,7 +15,7 @@ namespace loom::fuzz {
 // Writes `data` to /tmp/loom_fuzz_<pid><suffix> (replacing it) and returns the path.
 inline std::string write_input(const uint8_t* data, size_t size, const char* suffix) {
   static const std::string base = "/tmp/loom_fuzz_" + std::to_string(::getpid());
-  const std::string path = base + suffix;
+  std::string path = base + suffix;
   if (FILE* f = std::fopen(path.c_str(), "wb")) {
     if (size > 0) std::fwrite(data, 1, size, f);
     std::fclose(f);

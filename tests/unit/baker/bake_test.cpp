@@ -18,7 +18,7 @@ namespace {
 namespace fs = std::filesystem;
 
 fs::path temp_dir(const std::string& name) {
-  const fs::path dir = fs::path(::testing::TempDir()) / ("loom_bake_" + name);
+  fs::path dir = fs::path(::testing::TempDir()) / ("loom_bake_" + name);
   fs::remove_all(dir);
   fs::create_directories(dir);
   return dir;
