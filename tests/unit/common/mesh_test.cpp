@@ -27,8 +27,8 @@ namespace fs = std::filesystem;
 // A fresh folder for the running test.
 fs::path test_folder() {
   const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-  const fs::path dir = fs::path(::testing::TempDir()) /
-                       fmt::format("loom_mesh_{}_{}_{}", info->test_suite_name(), info->name(), ::getpid());
+  fs::path dir = fs::path(::testing::TempDir()) /
+                 fmt::format("loom_mesh_{}_{}_{}", info->test_suite_name(), info->name(), ::getpid());
   fs::remove_all(dir);
   fs::create_directories(dir);
   return dir;
