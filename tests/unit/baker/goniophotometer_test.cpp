@@ -231,13 +231,13 @@ TEST(GonioIncidentSampling, CosineWeightedInsideEachBin) {
         if (bins.bin_of(d, &got_side) != bin || got_side != side) ++misplaced;
         const int sub = fine.bin_of(d);
         const int dc = sub % (4 * n) - 4 * (bin % n), dr = sub / (4 * n) - 4 * (bin / n);
-        if (dc >= 0 && dc < 4 && dr >= 0 && dr < 4) ++counts[size_t(dr * 4 + dc)];
+        if (dc >= 0 && dc < 4 && dr >= 0 && dr < 4) ++counts[size_t(dr) * 4 + size_t(dc)];
       }
       for (int dr = 0; dr < 4; ++dr)
         for (int dc = 0; dc < 4; ++dc) {
           const int sub = (4 * (bin / n) + dr) * 4 * n + 4 * (bin % n) + dc;
           const double expected = per_bin * fine.proj_solid_angle(sub) / bins.proj_solid_angle(bin);
-          const double d = counts[size_t(dr * 4 + dc)] - expected;
+          const double d = counts[size_t(dr) * 4 + size_t(dc)] - expected;
           chi2 += d * d / expected;
         }
       dof += 15;

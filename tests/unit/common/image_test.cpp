@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 #include <string>
 #include <unistd.h>
 #include <vector>
@@ -212,7 +213,7 @@ TEST_F(ImageTest, NoColourChannelIsAnError) {
   auto image = read_exr(path("z.exr"));
   ASSERT_FALSE(image);
   EXPECT_NE(image.message().find("z.exr"), std::string::npos) << image.message();
-  EXPECT_NE(image.message().find("Z"), std::string::npos) << image.message();
+  EXPECT_NE(image.message().find('Z'), std::string::npos) << image.message();
 }
 
 TEST_F(ImageTest, MissingFileIsAStatusNamingIt) {
@@ -290,24 +291,25 @@ TEST_F(ImageTest, PngHasSignatureAndEncodedValues) {
   EXPECT_EQ(entries(), std::vector<std::string>{"p.png"});
 
   int w = 0, h = 0, comp = 0;
-  unsigned char* px = stbi_load_from_memory(reinterpret_cast<const unsigned char*>(bytes.data()),
-                                            int(bytes.size()), &w, &h, &comp, 3);
+  // Owned, so that a failed ASSERT (an early return) does not leak the pixels.
+  using Pixels = std::unique_ptr<unsigned char, decltype(&stbi_image_free)>;
+  Pixels px(stbi_load_from_memory(reinterpret_cast<const unsigned char*>(bytes.data()), int(bytes.size()), &w, &h,
+                                  &comp, 3),
+            &stbi_image_free);
   ASSERT_NE(px, nullptr);
   ASSERT_EQ(w, 3);
   ASSERT_EQ(h, 2);
   // round(255 * srgb): 0 -> 0, 0.5 -> 0.7353570 -> 188 (187.52), 1 -> 255,
   // 0.0031308 -> 0.0404499 -> 10 (10.31), 0.25 -> 0.5370987 -> 137 (136.96).
   const unsigned char expected[] = {0, 0, 0, 188, 188, 188, 255, 255, 255, 0, 255, 0, 10, 10, 10, 137, 137, 137};
-  for (int i = 0; i < 18; ++i) EXPECT_EQ(px[i], expected[i]) << i;
-  stbi_image_free(px);
+  for (int i = 0; i < 18; ++i) EXPECT_EQ(px.get()[i], expected[i]) << i;
 
   // One stop of exposure doubles the value: 0.25 reads as 0.5.
   ASSERT_TRUE(write_png(path("q.png"), image, 1.0f));
   const std::string q = read_bytes(path("q.png"));
-  px = stbi_load_from_memory(reinterpret_cast<const unsigned char*>(q.data()), int(q.size()), &w, &h, &comp, 3);
+  px.reset(stbi_load_from_memory(reinterpret_cast<const unsigned char*>(q.data()), int(q.size()), &w, &h, &comp, 3));
   ASSERT_NE(px, nullptr);
-  EXPECT_EQ(px[3 * 5], 188);
-  stbi_image_free(px);
+  EXPECT_EQ(px.get()[3 * 5], 188);
 }
 
 TEST(LinearToSrgb, KnownValues) {
