@@ -25,3 +25,13 @@ loom_target_defaults(loom_baker)
 add_executable(loom-bake main.cpp)
 target_link_libraries(loom-bake PRIVATE loom_baker CLI11::CLI11)
 loom_target_defaults(loom-bake)
+
+# ASan+UBSan: oneTBB 2021.8's concurrent_hash_map, which OpenVDB's trees use and
+# which is instantiated in this OpenVDB wrapper, static_casts its 0x3 bucket
+# sentinel to a node pointer ("downcast of misaligned address 0x3", in TBB's
+# header; never dereferenced). The build stops at the first UBSan report
+# (-fno-sanitize-recover), where runtime suppressions cannot apply, so only this
+# file is built without the alignment check (docs/sanitizers.md).
+if(LOOM_SANITIZE STREQUAL "address")
+  set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/vdb_input.cpp PROPERTIES COMPILE_OPTIONS -fno-sanitize=alignment)
+endif()
