@@ -18,6 +18,7 @@ TEST(Progress, DisabledPrintsNothingAndCountsFromThreads) {
     Progress progress("work", uint64_t(kThreads) * kPerThread, /*enabled=*/false);
     EXPECT_FALSE(progress.enabled());
     std::vector<std::thread> workers;
+    workers.reserve(kThreads);
     for (int t = 0; t < kThreads; ++t)
       workers.emplace_back([&progress] {
         for (int i = 0; i < kPerThread; ++i) progress.advance();
@@ -36,6 +37,7 @@ TEST(Progress, EnabledDrawsABarAndOneFinalLine) {
   {
     Progress progress("bake", 1000, /*enabled=*/true);
     std::vector<std::thread> workers;
+    workers.reserve(4);
     for (int t = 0; t < 4; ++t)
       workers.emplace_back([&progress] {
         for (int i = 0; i < 250; ++i) progress.advance();

@@ -944,6 +944,7 @@ TEST(PackReader, LazyChecksumIsThreadSafe) {
 
   std::atomic<int> good_views{0}, bad_views{0};
   std::vector<std::thread> threads;
+  threads.reserve(8);
   for (int t = 0; t < 8; ++t) {
     threads.emplace_back([&] {
       for (int i = 0; i < 20; ++i) {

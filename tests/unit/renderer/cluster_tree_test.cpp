@@ -206,6 +206,7 @@ TEST(ClusterTree, CoincidentElementsStillSplit) {
 TEST(ClusterTree, BuildIsDeterministic) {
   const std::vector<ClusterElement> elements = random_triangles(5000, 0.02f, 7, true);
   const ClusterTree a = ClusterTree::build(elements);
+  // NOLINTNEXTLINE(performance-unnecessary-copy-initialization): a separate copy is the point of the test
   const std::vector<ClusterElement> copy = elements;
   const ClusterTree b = ClusterTree::build(copy);
   EXPECT_EQ(a.element_order(), b.element_order());

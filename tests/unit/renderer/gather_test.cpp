@@ -603,7 +603,7 @@ GrazingBands grazing_bands(bool virtual_ray_tracing) {
       diff2 += (m - r.band.back()) * (m - r.band.back());
     }
     r.band.push_back(m);
-    r.lambda.push_back(lambda[size_t(b + 2)]);
+    r.lambda.push_back(lambda[size_t(b) + 2]);
     for (int y = b; y < b + 4; ++y) {
       double my = 0;
       for (int s = 0; s < kSeeds; ++s) my += ratio[size_t(s)][size_t(y)] / kSeeds;
@@ -992,11 +992,11 @@ TEST(GatherEffects, SelfShadowAndInterreflectionChangeOnlyVirtualRayTracedRegion
   // differ only by the noise of the paired difference.
   double gain[2], loss[2], mean[2];
   for (int k = 0; k < 2; ++k) {
-    const Gathered on = gather_effects(close, sol, true, true, uint64_t(k + 1));
+    const Gathered on = gather_effects(close, sol, true, true, uint64_t(k) + 1);
     EXPECT_GT(stat(on.stats, "gather/textures/brick/virtual_weight"), 0.999);
     mean[k] = image_mean(on.image);
-    gain[k] = image_mean(gather_effects(close, sol, false, true, uint64_t(k + 1)).image) / mean[k] - 1.0;
-    loss[k] = 1.0 - image_mean(gather_effects(close, sol, true, false, uint64_t(k + 1)).image) / mean[k];
+    gain[k] = image_mean(gather_effects(close, sol, false, true, uint64_t(k) + 1).image) / mean[k] - 1.0;
+    loss[k] = 1.0 - image_mean(gather_effects(close, sol, true, false, uint64_t(k) + 1).image) / mean[k];
   }
   const Traced ref = path_trace(close, 256, 1);
   std::printf("effects: far mean %.4f (levels %.3f %.3f %.3f); close mean %.4f / %.4f (seeds 1 / 2), path %.4f; "

@@ -259,8 +259,8 @@ TEST(RadiosityTexturedWhite, ClosedWhiteSampleReflectsLikeAWhiteWall) {
   double worst_wall = 0;
   std::string walls;
   for (int w = 0; w < 5; ++w) {
-    const double lp = mean_radiance(sp, size_t(w), size_t(w + 1));
-    const double lt = mean_radiance(st, size_t(4 * w), size_t(4 * w + 4));
+    const double lp = mean_radiance(sp, size_t(w), size_t(w) + 1);
+    const double lt = mean_radiance(st, 4 * size_t(w), 4 * size_t(w) + 4);
     worst_wall = std::max(worst_wall, std::fabs(lt / lp - 1.0));
     walls += fmt::format(" {:.4f}/{:.4f}", lt, lp);
   }

@@ -82,7 +82,7 @@ class RenderCli : public ::testing::Test {
 
   // A scene of one textured quad (the pack at `pack`) under a light.
   fs::path write_scene(const fs::path& pack) const {
-    const fs::path scene = folder_ / "scene.json";
+    fs::path scene = folder_ / "scene.json";
     write_text(scene, fmt::format(R"({{
   "camera": {{"eye": [0.5, 2, 0.5], "look_at": [0.5, 0, 0.5], "up": [0, 0, 1], "width": 16, "height": 16}},
   "materials": {{"lamp": {{"albedo": [0, 0, 0], "emission": [5, 5, 5]}}}},

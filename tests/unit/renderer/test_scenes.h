@@ -115,7 +115,7 @@ inline int run_bake(const std::filesystem::path& bake, const std::filesystem::pa
 inline std::string write_flat_pack(const std::string& name, float albedo, int bins, int levels,
                                    float transmittance = 0.0f) {
   // One file per process: ctest may run this binary's tests side by side.
-  const std::string path = fmt::format("{}/{}_{}.btfpack", ::testing::TempDir(), name, ::getpid());
+  std::string path = fmt::format("{}/{}_{}.btfpack", ::testing::TempDir(), name, ::getpid());
   PackHeader header;
   header.bins_per_axis = bins;
   header.levels = levels;
