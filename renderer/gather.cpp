@@ -830,8 +830,9 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
               // Stratified on a grid when spp is a square, independent otherwise.
               float jx = rng.uniform(), jy = rng.uniform();
               if (square) {
-                jx = (float(s % grid) + jx) / float(grid);
-                jy = (float(s / grid) + jy) / float(grid);
+                const int cell_x = s % grid, cell_y = s / grid;
+                jx = (float(cell_x) + jx) / float(grid);
+                jy = (float(cell_y) + jy) / float(grid);
               }
               const Ray ray = camera.ray(float(x) + std::min(jx, 0x1.fffffep-1f), float(y) + std::min(jy, 0x1.fffffep-1f));
               ++scratch.counters.camera;
