@@ -29,7 +29,6 @@
 #include "baker/goniophotometer.h"
 
 #include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
 #include <xmmintrin.h>
 
 #include <algorithm>
@@ -42,6 +41,7 @@
 #include "common/bins.h"
 #include "common/check.h"
 #include "common/interrupt.h"
+#include "common/parallel.h"
 #include "common/rng.h"
 #include "common/sampling.h"
 #include "common/stats.h"
@@ -327,10 +327,12 @@ bool Goniophotometer::run_item(uint64_t item, ItemTally& result) const {
     double su, sv, du, dv;
     if (k < strata) {
       const int ds = static_cast<int>(direction_stratum[size_t(k)]);
-      su = ((k % m) + rng.uniform_double()) / m;
-      sv = ((k / m) + rng.uniform_double()) / m;
-      du = ((ds % m) + rng.uniform_double()) / m;
-      dv = ((ds / m) + rng.uniform_double()) / m;
+      // Stratum (column, row) of the position and of the direction in the m x m grids.
+      const int k_col = k % m, k_row = k / m, ds_col = ds % m, ds_row = ds / m;
+      su = (k_col + rng.uniform_double()) / m;
+      sv = (k_row + rng.uniform_double()) / m;
+      du = (ds_col + rng.uniform_double()) / m;
+      dv = (ds_row + rng.uniform_double()) / m;
     } else {
       su = rng.uniform_double();
       sv = rng.uniform_double();
@@ -591,7 +593,7 @@ Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& opt
   const uint64_t items_per_side = uint64_t(gonio.cells()) * uint64_t(gonio.cells()) * uint64_t(gonio.bin_count());
   const uint64_t items = 2 * items_per_side;
   if (options.progress) options.progress->advance(work->done_count());
-  tbb::parallel_for(tbb::blocked_range<uint64_t>(0, items, 1), [&](const tbb::blocked_range<uint64_t>& range) {
+  loom::parallel_for(tbb::blocked_range<uint64_t>(0, items, 1), [&](const tbb::blocked_range<uint64_t>& range) {
     const ScopedFlushDenormals flush;
     for (uint64_t item = range.begin(); item != range.end(); ++item) {
       if (work->is_done(item)) continue;

@@ -13,11 +13,11 @@
 
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
-#include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
 #include "common/bins.h"
 #include "common/interrupt.h"
+#include "common/parallel.h"
 #include "common/periodic_tracer.h"
 #include "common/progress.h"
 #include "common/rng.h"
@@ -302,7 +302,7 @@ Status Gatherer::open() {
     if (node.first_child < 0) continue;
     float lo = std::numeric_limits<float>::infinity(), hi = 0, mean = 0;
     for (int c = 0; c < 4; ++c) {
-      const RadiosityNode& child = nodes_[size_t(node.first_child + c)];
+      const RadiosityNode& child = nodes_[size_t(node.first_child) + size_t(c)];
       const float b = child.exitance[0].mean() + child.exitance[1].mean();
       lo = std::min(lo, b);
       hi = std::max(hi, b);
@@ -534,7 +534,7 @@ void Gatherer::interpolate(const RadiosityNode& leaf, const LeafGather& g, Vec2 
   while (cell->first_child >= 0) {
     const int h = cell->size / 2;
     const int child = (gu >= float(cell->i + h) ? 1 : 0) + (gv >= float(cell->j + h) ? 2 : 0);
-    cell = &g.cells[size_t(cell->first_child + child)];
+    cell = &g.cells[size_t(cell->first_child) + size_t(child)];
   }
   const float s = std::clamp((gu - float(cell->i)) / float(cell->size), 0.0f, 1.0f);
   const float t = std::clamp((gv - float(cell->j)) / float(cell->size), 0.0f, 1.0f);
@@ -649,7 +649,7 @@ Rgb Gatherer::shade_textured(uint32_t patch, const Hit& hit, const Ray& ray, flo
   use.level_weight[size_t(l0)] += double(1 - f);
   if (f > 0) {
     l += shade_level(leaf, tx, l0 + 1, uv, ray.dir, incoming, t1) * f;
-    use.level_weight[size_t(l0 + 1)] += double(f);
+    use.level_weight[size_t(l0) + 1] += double(f);
   }
   const float transparency = t0 * (1 - f) + t1 * f;
   if (transparency > 1e-4f && depth + 1 < kMaxBehind) {
@@ -722,7 +722,7 @@ Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float spread, int de
     const Vec3 facing_local = to_local(leaf, facing);
     const Rgb rho = tx.reflectance[tri] * kInvPi, tau = tx.transmittance[tri] * kInvPi;
     const bool fi = options_.interreflection && front_seen && tx.interreflection.patch_count() > tri;
-    const auto sphere = size_t(2 * tx.tables->count);
+    const auto sphere = 2 * size_t(tx.tables->count);
     const uint64_t* bits = shadows ? tx.shadows.words().data() + size_t(tri) * tx.shadows.words_per_patch() : nullptr;
     const float* f = fi ? tx.interreflection.data().data() + size_t(tri) * sphere * 3 : nullptr;
     // Sums over the incoming bins of the mean radiance times the bin's
@@ -827,7 +827,7 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
   const Timer timer;
   tbb::task_arena arena(options.threads > 0 ? options.threads : tbb::task_arena::automatic);
   arena.execute([&] {
-    tbb::parallel_for(tbb::blocked_range<int>(0, tile_count), [&](const tbb::blocked_range<int>& range) {
+    loom::parallel_for(tbb::blocked_range<int>(0, tile_count), [&](const tbb::blocked_range<int>& range) {
       enable_flush_denormals();
       Scratch& scratch = scratch_of.local();
       for (int tile = range.begin(); tile != range.end() && !interrupted(); ++tile) {
@@ -843,8 +843,9 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
               // Stratified on a grid when spp is a square, independent otherwise.
               float jx = rng.uniform(), jy = rng.uniform();
               if (square) {
-                jx = (float(s % grid) + jx) / float(grid);
-                jy = (float(s / grid) + jy) / float(grid);
+                const int cell_x = s % grid, cell_y = s / grid;
+                jx = (float(cell_x) + jx) / float(grid);
+                jy = (float(cell_y) + jy) / float(grid);
               }
               const Ray ray = camera.ray(float(x) + std::min(jx, 0x1.fffffep-1f), float(y) + std::min(jy, 0x1.fffffep-1f));
               ++scratch.counters.camera;

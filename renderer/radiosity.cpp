@@ -11,12 +11,12 @@
 
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
-#include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
 #include "common/bins.h"
 #include "common/interrupt.h"
 #include "common/mesh.h"
+#include "common/parallel.h"
 #include "common/rng.h"
 #include "formats/pack.h"
 #include "renderer/camera.h"
@@ -339,7 +339,7 @@ class RadiositySolver {
 
   void gather() {
     gathered.assign(rad_.size(), Rgb());
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, nodes_.size()), [&](const tbb::blocked_range<size_t>& range) {
+    loom::parallel_for(tbb::blocked_range<size_t>(0, nodes_.size()), [&](const tbb::blocked_range<size_t>& range) {
       if (interrupted()) return;
       for (size_t n = range.begin(); n != range.end(); ++n) {
         const Node& node = nodes_[n];
@@ -457,7 +457,7 @@ class RadiositySolver {
 
   double push_pull_all(float floor) {
     tbb::enumerable_thread_specific<double> changes(0.0);
-    tbb::parallel_for(tbb::blocked_range<uint32_t>(0, uint32_t(sol_.patch_count_)),
+    loom::parallel_for(tbb::blocked_range<uint32_t>(0, uint32_t(sol_.patch_count_)),
                       [&](const tbb::blocked_range<uint32_t>& range) {
                         double& change = changes.local();
                         std::vector<Rgb> zero;
@@ -805,7 +805,7 @@ class RadiositySolver {
 
   void gather_clusters() {
     // Patches receiving from clusters (or patches into clusters' alpha-links).
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, nodes_.size()), [&](const tbb::blocked_range<size_t>& range) {
+    loom::parallel_for(tbb::blocked_range<size_t>(0, nodes_.size()), [&](const tbb::blocked_range<size_t>& range) {
       for (size_t n = range.begin(); n != range.end(); ++n) {
         if (n >= cluster_in.size() || cluster_in[n].empty()) continue;
         Rgb* g = &gathered[nodes_[n].offset];
@@ -838,7 +838,7 @@ class RadiositySolver {
         ++end_depth;
       }
       starts.push_back(end_depth);
-      tbb::parallel_for(size_t(0), starts.size() - 1, [&](size_t g) {
+      loom::parallel_for(size_t(0), starts.size() - 1, [&](size_t g) {
         if (interrupted()) return;
         for (size_t li = starts[g]; li < starts[g + 1]; ++li) {
           const ClusterLink& l = cluster_rx[li];
@@ -1293,7 +1293,7 @@ Result<RadiositySolution> solve_radiosity(const Scene& scene, const RadiosityOpt
     incoming_power += double(leaf.area) * double((leaf.irradiance[0] + leaf.irradiance[1]).mean());
   }
   uint64_t link_bytes = 0;
-  for (const auto& l : solver.links) link_bytes += l.capacity() * sizeof(Link) + sizeof(l);
+  for (const auto& l : solver.links) link_bytes += l.capacity() * sizeof(Link) + sizeof(std::vector<Link>);
   const uint64_t node_bytes = sol.nodes_.capacity() * sizeof(Node);
   const uint64_t radiance_bytes = sol.radiance_.capacity() * sizeof(Rgb) * 2;  // radiances and gathered
 
@@ -1342,14 +1342,15 @@ Image render_radiosity_preview(const RadiositySolution& solution, const SceneCam
   const PinholeCamera cam(camera, width, height);
   const int cells = std::max(grid, 1);
   const auto& nodes = solution.nodes_;
-  tbb::parallel_for(tbb::blocked_range<int>(0, height), [&](const tbb::blocked_range<int>& rows) {
+  loom::parallel_for(tbb::blocked_range<int>(0, height), [&](const tbb::blocked_range<int>& rows) {
     enable_flush_denormals();
     for (int y = rows.begin(); y != rows.end(); ++y)
       for (int x = 0; x < width; ++x) {
         Rgb sum;
         for (int s = 0; s < cells * cells; ++s) {
-          const float px = float(x) + (float(s % cells) + 0.5f) / float(cells);
-          const float py = float(y) + (float(s / cells) + 0.5f) / float(cells);
+          const int sub_x = s % cells, sub_y = s / cells;  // sub-pixel cell
+          const float px = float(x) + (float(sub_x) + 0.5f) / float(cells);
+          const float py = float(y) + (float(sub_y) + 0.5f) / float(cells);
           Ray ray = cam.ray(px, py);
           const float step = 1e-5f * solution.scale_ / std::max(length(ray.dir), 1e-30f);
           float throughput = 1;
