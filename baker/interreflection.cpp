@@ -39,7 +39,11 @@ struct Patch {
   Rgb reflectance, transmittance;
 
   Vec3 point(Rng& rng) const {
-    const Vec2 b = sample_uniform_triangle(rng.uniform(), rng.uniform());
+    // Drawn into named values, second coordinate first: a call's arguments are
+    // evaluated in an unspecified order (gcc right to left, clang left to right).
+    const float v = rng.uniform();
+    const float u = rng.uniform();
+    const Vec2 b = sample_uniform_triangle(u, v);
     return v0 + e1 * b.x + e2 * b.y;
   }
 };

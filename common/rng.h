@@ -4,6 +4,12 @@
 // a bake cell) its own stream derived from (seed, unit index), never from the
 // order in which threads run. `Rng(seed, stream)` does that; `split()` derives a
 // child stream from the current state for nested work.
+//
+// The same seed must give the same numbers whatever the compiler: never draw
+// twice in one call's arguments, `f(rng.uniform(), rng.uniform())`, whose
+// evaluation order C++ leaves open (gcc goes right to left, clang left to
+// right). Draw into named values first; Loom's draws the second coordinate
+// first, the order gcc gave the packs and images made before this rule.
 #pragma once
 
 #include <cstdint>
@@ -29,7 +35,10 @@ class Rng {
     const auto rot = static_cast<uint32_t>(old >> 59u);
     return (xorshifted >> rot) | (xorshifted << ((~rot + 1u) & 31u));
   }
-  uint64_t next_u64() { return (uint64_t(next_u32()) << 32) | next_u32(); }
+  uint64_t next_u64() {
+    const uint64_t high = next_u32();
+    return (high << 32) | next_u32();
+  }
 
   // Uniform in [0, 1), never 1.
   float uniform() {
@@ -50,8 +59,13 @@ class Rng {
     return static_cast<uint32_t>(m >> 32);
   }
 
-  // An independent child generator; advances this one.
-  Rng split() { return Rng(next_u64(), next_u64()); }
+  // An independent child generator; advances this one. The stream is drawn
+  // before the seed, in every build.
+  Rng split() {
+    const uint64_t stream = next_u64();
+    const uint64_t seed = next_u64();
+    return Rng(seed, stream);
+  }
 
   // SplitMix64 finalizer: spreads nearby seeds/streams over the whole state space.
   static uint64_t mix(uint64_t z) {

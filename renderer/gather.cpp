@@ -183,7 +183,9 @@ class Gatherer {
   float transmission(Vec3 from, Vec3 to, uint32_t skip_a, uint32_t skip_b, uint64_t& rays) const;
   // A uniform point on node `e`.
   Vec3 point_on(const RadiosityNode& e, Rng& rng) const {
-    const Vec2 uv = uniform_uv(e, rng.uniform(), rng.uniform());
+    const float v = rng.uniform();  // second coordinate first, as in every build (see rng.h)
+    const float u = rng.uniform();
+    const Vec2 uv = uniform_uv(e, u, v);
     return bilerp(nodes_[e.root].corners, uv.x, uv.y);
   }
   // A uniform point of the part of node `e` strictly in front of the plane
@@ -428,7 +430,14 @@ LeafGather Gatherer::build_leaf(uint32_t id, Counters& counters) const {
   std::vector<std::array<Vec3, 2>> origin(static_cast<size_t>(points));
   const int corner_grid[4][2] = {{0, 0}, {grid, 0}, {grid, grid}, {0, grid}};
   for (int k = 0; k < points; ++k) {
-    const Vec2 uv = k < 4 ? grid_uv(corner_grid[k][0], corner_grid[k][1]) : uniform_uv(n, rng.uniform(), rng.uniform());
+    Vec2 uv;
+    if (k < 4) {
+      uv = grid_uv(corner_grid[k][0], corner_grid[k][1]);
+    } else {
+      const float v = rng.uniform();  // second coordinate first, as in every build (see rng.h)
+      const float u = rng.uniform();
+      uv = uniform_uv(n, u, v);
+    }
     place(uv, p[size_t(k)], origin[size_t(k)].data());
   }
   const float reference = std::max(n.irradiance[0].mean() + n.irradiance[1].mean(), floor_irradiance_);

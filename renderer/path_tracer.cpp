@@ -91,7 +91,9 @@ class PathIntegrator {
       if (p_reflect < 1.0f) reflect = rng.uniform() < p_reflect;
       const Vec3 side = reflect ? n : -n;
       const Vec3 origin = offset_ray_origin(p, side, scene_.scale());
-      const Vec3 local = sample_cosine_hemisphere(rng.uniform(), rng.uniform());
+      const float u2 = rng.uniform();  // second coordinate first, as in every build (see rng.h)
+      const float u1 = rng.uniform();
+      const Vec3 local = sample_cosine_hemisphere(u1, u2);
       const Vec3 wi = Frame::from_normal(side).to_world(local);
       const float lobe_pdf = reflect ? p_reflect : 1.0f - p_reflect;
       bsdf_pdf_prev = lobe_pdf * cosine_hemisphere_pdf(local.z);

@@ -32,7 +32,7 @@ inline const std::filesystem::path& process_dir() {
 
 // Writes `size` bytes to process_dir()/name (replacing it) and returns the path.
 inline std::string write_input(const void* data, size_t size, const char* name) {
-  const std::string path = (process_dir() / name).string();
+  std::string path = (process_dir() / name).string();
   if (FILE* f = std::fopen(path.c_str(), "wb")) {
     if (size > 0) std::fwrite(data, 1, size, f);
     std::fclose(f);
