@@ -21,20 +21,16 @@
 
 #include <fmt/format.h>
 
+#include "tests/unit/cli_support.h"
+
 namespace loom::bake {
 namespace {
 
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
-const fs::path kBake = fs::path(LOOM_BINARY_DIR) / "baker" / "loom-bake";
-
-std::string read_text(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream text;
-  if (in) text << in.rdbuf();
-  return text.str();
-}
+const fs::path& kBake = test::kBakeProgram;
+using test::read_text;
 
 // Starts loom-bake with `args`, stdout and stderr to files; returns its pid.
 pid_t start(const std::vector<std::string>& args, const fs::path& out, const fs::path& err) {

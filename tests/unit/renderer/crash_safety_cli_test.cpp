@@ -34,6 +34,7 @@
 #include <nlohmann/json.hpp>
 
 #include "formats/pack.h"
+#include "tests/unit/cli_support.h"
 
 namespace loom::render {
 namespace {
@@ -41,8 +42,8 @@ namespace {
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
-const fs::path kRender = fs::path(LOOM_BINARY_DIR) / "renderer" / "loom-render";
-const fs::path kBake = fs::path(LOOM_BINARY_DIR) / "baker" / "loom-bake";
+const fs::path& kRender = test::kRenderProgram;
+const fs::path& kBake = test::kBakeProgram;
 const fs::path kGrid = fs::path(LOOM_SOURCE_DIR) / "assets" / "samples" / "grid.obj";
 // The tiny bake of the grid sample (about 0.1 s).
 const char* const kTinyBake =
@@ -55,17 +56,8 @@ constexpr double kStopSeconds = 1.0;
 // test fails (it never hangs the suite).
 constexpr double kHangSeconds = 20.0;
 
-std::string read_text(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream text;
-  if (in) text << in.rdbuf();
-  return text.str();
-}
-
-void write_text(const fs::path& path, const std::string& text) {
-  std::ofstream out(path, std::ios::binary);
-  out << text;
-}
+using test::read_text;
+using test::write_text;
 
 // A program started in the background, its stdout and stderr in files. One
 // still running when it goes out of scope (a failed assertion) is killed.

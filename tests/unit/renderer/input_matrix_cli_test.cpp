@@ -25,28 +25,18 @@
 #include "common/image.h"
 #include "formats/pack.h"
 #include "formats/pack_layout.h"
+#include "tests/unit/cli_support.h"
 
 namespace loom::render {
 namespace {
 
 namespace fs = std::filesystem;
 
-const fs::path kRender = fs::path(LOOM_BINARY_DIR) / "renderer" / "loom-render";
-const fs::path kBake = fs::path(LOOM_BINARY_DIR) / "baker" / "loom-bake";
-
-std::string read_text(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream text;
-  if (in) text << in.rdbuf();
-  return text.str();
-}
-
-void write_text(const fs::path& path, const std::string& text) { std::ofstream(path, std::ios::binary) << text; }
-
-struct ToolRun {
-  int exit_code = -1;  // -1: killed by a signal (a crash)
-  std::string out, err;
-};
+using test::read_text;
+using test::ToolRun;
+using test::write_text;
+const fs::path& kRender = test::kRenderProgram;
+const fs::path& kBake = test::kBakeProgram;
 
 class InputMatrixCli : public ::testing::Test {
  protected:
@@ -62,12 +52,7 @@ class InputMatrixCli : public ::testing::Test {
     if (!folder_.empty()) fs::remove_all(folder_);
   }
 
-  ToolRun run(const fs::path& binary, const std::string& args) const {
-    const fs::path out = folder_ / "stdout.txt", err = folder_ / "stderr.txt";
-    const std::string command = fmt::format("'{}' {} >'{}' 2>'{}'", binary.string(), args, out.string(), err.string());
-    const int status = std::system(command.c_str());
-    return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, read_text(out), read_text(err)};
-  }
+  ToolRun run(const fs::path& binary, const std::string& args) const { return test::run_tool(folder_, binary, args); }
 
   // A small valid pack (grid sample, tiny settings, ~0.1 s).
   fs::path bake_pack() const {

@@ -20,38 +20,21 @@
 #include <fmt/format.h>
 
 #include "formats/pack.h"
+#include "tests/unit/cli_support.h"
 
 namespace loom::render {
 namespace {
 
 namespace fs = std::filesystem;
 
-const fs::path kRender = fs::path(LOOM_BINARY_DIR) / "renderer" / "loom-render";
-const fs::path kBake = fs::path(LOOM_BINARY_DIR) / "baker" / "loom-bake";
-
-std::string read_text(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream text;
-  if (in) text << in.rdbuf();
-  return text.str();
-}
-
-void write_text(const fs::path& path, const std::string& text) {
-  std::ofstream out(path, std::ios::binary);
-  out << text;
-}
-
-struct ToolRun {
-  int exit_code = -1;  // -1: killed by a signal (a crash)
-  std::string out, err;
-};
+using test::read_text;
+using test::ToolRun;
+using test::write_text;
+const fs::path& kRender = test::kRenderProgram;
+const fs::path& kBake = test::kBakeProgram;
 
 ToolRun run(const fs::path& folder, const fs::path& binary, const std::string& args) {
-  const fs::path out = folder / "stdout.txt", err = folder / "stderr.txt";
-  const std::string command =
-      fmt::format("'{}' {} >'{}' 2>'{}'", binary.string(), args, out.string(), err.string());
-  const int status = std::system(command.c_str());
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, read_text(out), read_text(err)};
+  return test::run_tool(folder, binary, args);
 }
 
 // A temp folder of its own with a small valid pack (grid sample) in it.

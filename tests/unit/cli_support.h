@@ -1,0 +1,49 @@
+// Shared by the tests that run the programs themselves (tests/unit/*/*_cli_test.cpp):
+// where the built programs are, whole-file text I/O, and one run of a program
+// with its stdout and stderr captured.
+#pragma once
+
+#include <sys/wait.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include <fmt/format.h>
+
+namespace loom::test {
+
+inline const std::filesystem::path kRenderProgram =
+    std::filesystem::path(LOOM_BINARY_DIR) / "renderer" / "loom-render";
+inline const std::filesystem::path kBakeProgram = std::filesystem::path(LOOM_BINARY_DIR) / "baker" / "loom-bake";
+
+// The whole file, or "" when it cannot be read.
+inline std::string read_text(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream text;
+  if (in) text << in.rdbuf();
+  return text.str();
+}
+
+inline void write_text(const std::filesystem::path& path, const std::string& text) {
+  std::ofstream(path, std::ios::binary) << text;
+}
+
+struct ToolRun {
+  int exit_code = -1;  // -1: killed by a signal (a crash)
+  std::string out, err;
+};
+
+// Runs `binary args` through the shell (args are shell words, quoted by the
+// caller), stdout and stderr to files in `folder`, and waits for it.
+inline ToolRun run_tool(const std::filesystem::path& folder, const std::filesystem::path& binary,
+                        const std::string& args) {
+  const std::filesystem::path out = folder / "stdout.txt", err = folder / "stderr.txt";
+  const std::string command = fmt::format("'{}' {} >'{}' 2>'{}'", binary.string(), args, out.string(), err.string());
+  const int status = std::system(command.c_str());
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, read_text(out), read_text(err)};
+}
+
+}  // namespace loom::test
