@@ -32,6 +32,11 @@ loom_target_defaults(loom-bake)
 # header; never dereferenced). The build stops at the first UBSan report
 # (-fno-sanitize-recover), where runtime suppressions cannot apply, so only this
 # file is built without the alignment check (docs/sanitizers.md).
+# And without the bool check: OpenVDB 10's RootNode::readTopology reads a tile's
+# active flag from the file straight into a bool, so a corrupt .vdb makes
+# OpenVDB load a bool that is neither 0 nor 1 (found by tools/fuzz vdb; the
+# input is tests/fuzz/regressions/vdb/tile-active-byte-128).
 if(LOOM_SANITIZE STREQUAL "address")
-  set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/vdb_input.cpp PROPERTIES COMPILE_OPTIONS -fno-sanitize=alignment)
+  set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/vdb_input.cpp PROPERTIES COMPILE_OPTIONS
+    "-fno-sanitize=alignment,bool")
 endif()
