@@ -49,6 +49,19 @@ const fs::path kGrid = fs::path(LOOM_SOURCE_DIR) / "assets" / "samples" / "grid.
 const char* const kTinyBake =
     "--levels 1 --bins 2 --samples 4 --bounces 2 --microfacets 8 --shadow-rays 1 --form-factor-rays 1 -q";
 
+// ASan and TSan builds (their memory figures are the instrumentation's).
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+constexpr bool kSanitizedBuild = true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
+constexpr bool kSanitizedBuild = true;
+#else
+constexpr bool kSanitizedBuild = false;
+#endif
+#else
+constexpr bool kSanitizedBuild = false;
+#endif
+
 // How long a stop may take after the signal: the issue's "within a second", on a
 // loaded 2-core CI machine (the programs poll every few milliseconds of work).
 constexpr double kStopSeconds = 1.0;
@@ -519,14 +532,17 @@ TEST_F(CrashSafetyCli, HundredsOfTexturesOfOnePackAndHundredsOfPacksRenderInBoun
   // scene of a few triangles), well under 64 KiB; plus 6 MiB for the variation of
   // the allocator's and TBB's arenas between runs. Mapping the shared pack once
   // per texture instead (300 readers and tracers) would exceed the first bound.
+  std::printf("peak RSS: 1 texture %.1f MiB; %d textures of one pack %.1f MiB; %d packs %.1f MiB (%.1f MiB mapped)\n",
+              double(one.peak_rss) / (1 << 20), kManyTextures, double(shared.peak_rss) / (1 << 20), kManyTextures,
+              double(many.peak_rss) / (1 << 20), double(many.mapped) / (1 << 20));
+  if (kSanitizedBuild)
+    GTEST_SKIP() << "the peak-RSS bounds hold for uninstrumented builds: under ASan/TSan every allocation carries "
+                    "shadow memory and freed blocks sit in a quarantine (the mapping counts above still hold)";
   constexpr uint64_t kPerTexture = 8 << 10, kPerPackFile = 64 << 10, kSlack = 6ull << 20;
   const uint64_t shared_bound = one.peak_rss + kManyTextures * kPerTexture + pack_bytes + kSlack;
   const uint64_t many_bound = one.peak_rss + many.mapped + kManyTextures * (kPerTexture + kPerPackFile) + kSlack;
   EXPECT_LT(shared.peak_rss, shared_bound);
   EXPECT_LT(many.peak_rss, many_bound);
-  std::printf("peak RSS: 1 texture %.1f MiB; %d textures of one pack %.1f MiB; %d packs %.1f MiB (%.1f MiB mapped)\n",
-              double(one.peak_rss) / (1 << 20), kManyTextures, double(shared.peak_rss) / (1 << 20), kManyTextures,
-              double(many.peak_rss) / (1 << 20), double(many.mapped) / (1 << 20));
 }
 
 // More textures than a radiosity node's 16-bit texture index holds is refused
