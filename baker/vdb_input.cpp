@@ -7,11 +7,13 @@
 #include <array>
 #include <cmath>
 #include <exception>
+#include <fstream>
 #include <mutex>
 #include <string>
 #include <system_error>
 #include <vector>
 
+#include <openvdb/io/Stream.h>
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/Composite.h>
 #include <openvdb/tools/LevelSetSphere.h>
@@ -143,8 +145,24 @@ Result<Mesh> load_vdb_level_set(const fs::path& path, const std::string& grid_na
       return error("{}: level set \"{}\" has {} active voxels, more than the limit of {}", name,
                    chosen->getName(), recorded->value(), max_active_voxels);
     }
-    grid = openvdb::gridPtrCast<openvdb::FloatGrid>(file.readGrid(chosen->getName()));
+    const std::string chosen_name = chosen->getName();
     file.close();
+    // The tree is read through a stream of Loom's own that throws on a short
+    // read: OpenVDB reads counts from the file and loops on them without
+    // checking its stream, so a truncated or corrupt file (a tile count of
+    // billions in a 619-byte file, found by tools/fuzz vdb) would spin for
+    // minutes reading nothing.
+    std::ifstream in(name, std::ios::binary);
+    if (!in) return error("{}: cannot open the OpenVDB file", name);
+    in.exceptions(std::ios::failbit | std::ios::badbit);
+    openvdb::io::Stream stream(in, /*delayLoad=*/false);
+    for (const auto& g : *stream.getGrids())
+      if (g && g->getName() == chosen_name) {
+        grid = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
+        break;
+      }
+  } catch (const std::ios_base::failure&) {
+    return error("{}: the OpenVDB file is truncated or corrupt (a read ran past its end)", name);
   } catch (const std::exception& e) {
     return error("{}: cannot read the OpenVDB file: {}", name, e.what());
   }

@@ -38,7 +38,9 @@ foreach(target ${LOOM_FUZZ_TARGETS})
       ENVIRONMENT LOOM_FUZZ_WRITE_SEED=${seeds}/${target} FIXTURES_SETUP fuzz_seeds_${target} LABELS fuzz)
   endif()
   add_test(NAME fuzz_replay.${target} COMMAND fuzz_replay_${target} ${loom_fuzz_inputs_${target}})
-  set_tests_properties(fuzz_replay.${target} PROPERTIES LABELS fuzz PASS_REGULAR_EXPRESSION "inputs, no crash")
+  # A hang is a failure too (each input takes well under a second).
+  set_tests_properties(fuzz_replay.${target} PROPERTIES LABELS fuzz PASS_REGULAR_EXPRESSION "inputs, no crash"
+    TIMEOUT 120)
   if(target IN_LIST loom_fuzz_generated_seeds)
     set_tests_properties(fuzz_replay.${target} PROPERTIES FIXTURES_REQUIRED fuzz_seeds_${target})
   endif()
