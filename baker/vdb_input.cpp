@@ -9,6 +9,7 @@
 #include <exception>
 #include <fstream>
 #include <mutex>
+#include <new>
 #include <string>
 #include <system_error>
 #include <vector>
@@ -163,6 +164,9 @@ Result<Mesh> load_vdb_level_set(const fs::path& path, const std::string& grid_na
       }
   } catch (const std::ios_base::failure&) {
     return error("{}: the OpenVDB file is truncated or corrupt (a read ran past its end)", name);
+  } catch (const std::bad_alloc&) {
+    return error("{}: the OpenVDB file is corrupt: it asks for more memory than there is (a block size read from "
+                 "the file)", name);
   } catch (const std::exception& e) {
     return error("{}: cannot read the OpenVDB file: {}", name, e.what());
   }

@@ -6,11 +6,60 @@
 //
 // LOOM_FUZZ_WRITE_SEED=DIR: write small valid seeds (sphere level sets, a fog
 // volume, an empty level set) into DIR and exit.
+#include <cstddef>
 #include <cstdlib>
 #include <filesystem>
+#include <new>
 
 #include "baker/vdb_input.h"
 #include "tests/fuzz/fuzz_input.h"
+
+// OpenVDB allocates block sizes read from the file (io::bloscFromStream) before
+// it reads the block, so a corrupt size asks for petabytes. In a Release build
+// that `new[]` throws std::bad_alloc, which Loom turns into a refusal naming the
+// file; under ASan it is a fatal "allocation-size-too-big" instead. This
+// harness gives every allocation over 512 MiB (below libFuzzer's 2 GiB memory limit) the
+// behaviour of an impossible one, so that the
+// fuzzer goes on past OpenVDB's allocation to what Loom does with the failure.
+namespace {
+
+constexpr size_t kHarnessAllocationLimit = size_t(512) << 20;
+
+void* allocate(size_t size, size_t alignment = 0) {
+  if (size > kHarnessAllocationLimit) return nullptr;
+  if (size == 0) size = 1;
+  if (alignment <= alignof(std::max_align_t)) return std::malloc(size);
+  return std::aligned_alloc(alignment, (size + alignment - 1) / alignment * alignment);
+}
+
+void* allocate_or_throw(size_t size, size_t alignment = 0) {
+  if (void* p = allocate(size, alignment)) return p;
+  throw std::bad_alloc();
+}
+
+}  // namespace
+
+// Every form of new and delete, so that no allocation meets a mismatched release.
+void* operator new(size_t n) { return allocate_or_throw(n); }
+void* operator new[](size_t n) { return allocate_or_throw(n); }
+void* operator new(size_t n, const std::nothrow_t&) noexcept { return allocate(n); }
+void* operator new[](size_t n, const std::nothrow_t&) noexcept { return allocate(n); }
+void* operator new(size_t n, std::align_val_t a) { return allocate_or_throw(n, size_t(a)); }
+void* operator new[](size_t n, std::align_val_t a) { return allocate_or_throw(n, size_t(a)); }
+void* operator new(size_t n, std::align_val_t a, const std::nothrow_t&) noexcept { return allocate(n, size_t(a)); }
+void* operator new[](size_t n, std::align_val_t a, const std::nothrow_t&) noexcept { return allocate(n, size_t(a)); }
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, size_t) noexcept { std::free(p); }
+void operator delete[](void* p, size_t) noexcept { std::free(p); }
+void operator delete(void* p, const std::nothrow_t&) noexcept { std::free(p); }
+void operator delete[](void* p, const std::nothrow_t&) noexcept { std::free(p); }
+void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete(void* p, size_t, std::align_val_t) noexcept { std::free(p); }
+void operator delete[](void* p, size_t, std::align_val_t) noexcept { std::free(p); }
+void operator delete(void* p, std::align_val_t, const std::nothrow_t&) noexcept { std::free(p); }
+void operator delete[](void* p, std::align_val_t, const std::nothrow_t&) noexcept { std::free(p); }
 
 namespace {
 
