@@ -228,7 +228,7 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   auto gonio_progress = make_progress(options, "bsdf", uint64_t(2) * cells * cells * bins);
   gonio.progress = gonio_progress.get();
   GonioWork gonio_work = restored.bsdf ? std::move(*restored.bsdf) : GonioWork::empty_for(gonio);
-  const uint64_t bsdf_reused = gonio_work.done_count();
+  const uint64_t bsdf_reused = gonio_work.done.count();
   std::atomic<uint64_t> bsdf_finished{0};
   gonio_work.after_item = [&] {
     checkpoint.save_if_due();
@@ -264,7 +264,7 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   shadow.progress = shadow_progress.get();
   ShadowWork shadow_work = restored.shadow ? std::move(*restored.shadow)
                                            : ShadowWork::empty_for(sample.mesh.triangle_count(), shadow);
-  const uint64_t shadow_reused = shadow_work.done_count();
+  const uint64_t shadow_reused = shadow_work.done.count();
   std::atomic<uint64_t> shadow_finished{0};
   shadow_work.after_patch = [&] {
     checkpoint.save_if_due();
@@ -294,7 +294,7 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   InterreflectionWork fi_work = restored.interreflection_work
                                     ? std::move(*restored.interreflection_work)
                                     : InterreflectionWork::empty_for(sample.mesh.triangle_count(), fi);
-  const uint64_t fi_reused = interreflection_reused ? sample.mesh.triangle_count() : fi_work.done_count();
+  const uint64_t fi_reused = interreflection_reused ? sample.mesh.triangle_count() : fi_work.done.count();
   std::atomic<uint64_t> fi_finished{0};
   fi_work.after_patch = [&] {
     checkpoint.save_if_due();

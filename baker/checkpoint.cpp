@@ -250,17 +250,17 @@ Result<Checkpoint> decode_checkpoint(const CheckpointFile& file, const Checkpoin
         work.transparency[side].assign(items_per_side, 0.0f);
       }
       work.tallies.assign(2 * items_per_side * kGonioTallyWords, 0);
-      work.done.assign(2 * items_per_side, 0);
+      work.done.reset(2 * items_per_side);
       for (uint64_t n = 0; n < done; ++n) {
         const uint64_t item = s.get<uint64_t>();
-        if (s.failed() || item >= 2 * items_per_side || work.done[item])
+        if (s.failed() || item >= 2 * items_per_side || work.done.is_done(item))
           return Status::error(corrupt(file.path, "a bsdf item is out of range or repeated"));
         const size_t side = size_t(item / items_per_side), local = size_t(item % items_per_side);
         s.get_into(work.brdf[side].data() + local * slice, slice);
         s.get_into(work.btdf[side].data() + local * slice, slice);
         s.get_into(work.transparency[side].data() + local, 1);
         s.get_into(work.tallies.data() + item * kGonioTallyWords, kGonioTallyWords);
-        work.done[item] = 1;
+        work.done.mark_done(item);
       }
       if (s.failed() || !s.at_end()) return Status::error(corrupt(file.path, "its bsdf section has the wrong size"));
       out.bsdf = std::move(work);
@@ -274,13 +274,13 @@ Result<Checkpoint> decode_checkpoint(const CheckpointFile& file, const Checkpoin
       ShadowWork work;
       work.words_per_patch = size_t(words_per_patch);
       work.words.assign(size_t(patches * words_per_patch), 0);
-      work.done.assign(size_t(patches), 0);
+      work.done.reset(size_t(patches));
       for (uint64_t n = 0; n < done; ++n) {
         const uint64_t patch = s.get<uint64_t>();
-        if (s.failed() || patch >= patches || work.done[patch])
+        if (s.failed() || patch >= patches || work.done.is_done(patch))
           return Status::error(corrupt(file.path, "a shadow-map patch is out of range or repeated"));
         s.get_into(work.words.data() + patch * words_per_patch, size_t(words_per_patch));
-        work.done[patch] = 1;
+        work.done.mark_done(patch);
       }
       if (s.failed() || !s.at_end())
         return Status::error(corrupt(file.path, "its shadow-map section has the wrong size"));
@@ -311,10 +311,10 @@ Result<Checkpoint> decode_checkpoint(const CheckpointFile& file, const Checkpoin
       work.irradiance.assign(size_t(patches * bins), 0.0f);
       work.irradiance_var.assign(size_t(patches * bins), 0.0f);
       work.rays.assign(size_t(patches), 0);
-      work.done.assign(size_t(patches), 0);
+      work.done.reset(size_t(patches));
       for (uint64_t n = 0; n < done; ++n) {
         const uint64_t patch = s.get<uint64_t>();
-        if (s.failed() || patch >= patches || work.done[patch])
+        if (s.failed() || patch >= patches || work.done.is_done(patch))
           return Status::error(corrupt(file.path, "an inter-reflection patch is out of range or repeated"));
         work.rays[patch] = s.get<uint64_t>();
         s.get_into(work.irradiance.data() + patch * bins, size_t(bins));
@@ -332,7 +332,7 @@ Result<Checkpoint> decode_checkpoint(const CheckpointFile& file, const Checkpoin
               return Status::error(corrupt(file.path, "an inter-reflection hit names a patch out of range"));
           }
         }
-        work.done[patch] = 1;
+        work.done.mark_done(patch);
       }
       if (s.failed() || !s.at_end())
         return Status::error(corrupt(file.path, "its inter-reflection work section has the wrong size"));
@@ -376,7 +376,7 @@ std::string encode_checkpoint(const CheckpointContents& c) {
       uint64_t done = 0;
       const size_t slice = size_t(w.bins) * 3;
       for (uint64_t item = 0; item < w.items(); ++item) {
-        if (!w.is_done(item)) continue;
+        if (!w.done.is_done(item)) continue;
         const size_t side = size_t(item / w.items_per_side), local = size_t(item % w.items_per_side);
         put(out, item);
         put_span(out, std::span<const float>(c.bsdf_tables[0 + side]->data() + local * slice, slice));
@@ -397,7 +397,7 @@ std::string encode_checkpoint(const CheckpointContents& c) {
       put(out, uint64_t(0));
       uint64_t done = 0;
       for (size_t patch = 0; patch < w.patches(); ++patch) {
-        if (!w.is_done(patch)) continue;
+        if (!w.done.is_done(patch)) continue;
         put(out, uint64_t(patch));
         put_span(out, std::span<const uint64_t>(c.shadow_words->data() + patch * w.words_per_patch,
                                                 w.words_per_patch));
@@ -425,7 +425,7 @@ std::string encode_checkpoint(const CheckpointContents& c) {
       put(out, uint64_t(0));
       uint64_t done = 0;
       for (size_t patch = 0; patch < w.patches(); ++patch) {
-        if (!w.is_done(patch)) continue;
+        if (!w.done.is_done(patch)) continue;
         put(out, uint64_t(patch));
         put(out, w.rays[patch]);
         put_span(out, std::span<const float>(w.irradiance.data() + patch * w.bin_count, w.bin_count));

@@ -522,23 +522,10 @@ GonioWork GonioWork::empty_for(const GonioOptions& options) {
     work.transparency[s].assign(work.items_per_side, 0.0f);
   }
   work.tallies.assign(2 * work.items_per_side * kGonioTallyWords, 0);
-  work.done.assign(2 * work.items_per_side, 0);
+  work.done.reset(2 * work.items_per_side);
   return work;
 }
 
-bool GonioWork::is_done(uint64_t item) const {
-  return std::atomic_ref<uint8_t>(const_cast<uint8_t&>(done[item])).load(std::memory_order_acquire) != 0;
-}
-
-void GonioWork::mark_done(uint64_t item) {
-  std::atomic_ref<uint8_t>(done[item]).store(1, std::memory_order_release);
-}
-
-uint64_t GonioWork::done_count() const {
-  uint64_t count = 0;
-  for (uint64_t item = 0; item < items(); ++item) count += is_done(item) ? 1 : 0;
-  return count;
-}
 
 Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& options) {
   const Timer timer;
@@ -592,16 +579,16 @@ Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& opt
   const Goniophotometer gonio(scene, options, std::move(*scatter), tables, *work);
   const uint64_t items_per_side = uint64_t(gonio.cells()) * uint64_t(gonio.cells()) * uint64_t(gonio.bin_count());
   const uint64_t items = 2 * items_per_side;
-  if (options.progress) options.progress->advance(work->done_count());
+  if (options.progress) options.progress->advance(work->done.count());
   loom::parallel_for(tbb::blocked_range<uint64_t>(0, items, 1), [&](const tbb::blocked_range<uint64_t>& range) {
     const ScopedFlushDenormals flush;
     for (uint64_t item = range.begin(); item != range.end(); ++item) {
-      if (work->is_done(item)) continue;
+      if (work->done.is_done(item)) continue;
       if (interrupted()) return;
       ItemTally tally;
       if (!gonio.run_item(item, tally)) return;
       std::memcpy(work->tallies.data() + item * kGonioTallyWords, &tally, sizeof(tally));
-      work->mark_done(item);
+      work->done.mark_done(item);
       if (options.progress) options.progress->advance();
       if (work->after_item) work->after_item();
     }

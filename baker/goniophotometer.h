@@ -21,6 +21,8 @@
 #include <functional>
 #include <vector>
 
+#include "baker/done_flags.h"
+
 #include <nlohmann/json.hpp>
 
 #include "baker/periodic_tracer.h"
@@ -74,7 +76,7 @@ struct GonioWork {
   int bins = 0;  // B = bins_per_axis^2
   std::array<std::vector<float>, 2> brdf, btdf, transparency;  // finest level, per side
   std::vector<uint64_t> tallies;  // [item][kGonioTallyWords]
-  std::vector<uint8_t> done;      // [item]: 1 when done
+  DoneFlags done;           // [item]: 1 when done
   // Called by the worker that has just finished (and marked) an item, from
   // any thread; other workers go on meanwhile.
   std::function<void()> after_item;
@@ -82,9 +84,6 @@ struct GonioWork {
   // Sized for `options`, nothing done.
   static GonioWork empty_for(const GonioOptions& options);
   uint64_t items() const { return done.size(); }
-  bool is_done(uint64_t item) const;
-  void mark_done(uint64_t item);
-  uint64_t done_count() const;
 };
 
 // Tables in the pack's layouts (formats/pack.h): per side (0 front, 1 back) and level.

@@ -109,23 +109,10 @@ InterreflectionWork InterreflectionWork::empty_for(size_t patches, const Interre
   work.irradiance.assign(patches * work.bin_count, 0.0f);
   work.irradiance_var.assign(patches * work.bin_count, 0.0f);
   work.rays.assign(patches, 0);
-  work.done.assign(patches, 0);
+  work.done.reset(patches);
   return work;
 }
 
-bool InterreflectionWork::is_done(size_t patch) const {
-  return std::atomic_ref<uint8_t>(const_cast<uint8_t&>(done[patch])).load(std::memory_order_acquire) != 0;
-}
-
-void InterreflectionWork::mark_done(size_t patch) {
-  std::atomic_ref<uint8_t>(done[patch]).store(1, std::memory_order_release);
-}
-
-size_t InterreflectionWork::done_count() const {
-  size_t count = 0;
-  for (size_t patch = 0; patch < patches(); ++patch) count += is_done(patch) ? 1 : 0;
-  return count;
-}
 
 Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const InterreflectionOptions& options) {
   LOOM_RETURN_IF_ERROR(check_options(options));
@@ -164,18 +151,18 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
   std::vector<float>& irradiance = work->irradiance;
   std::vector<float>& irradiance_var = work->irradiance_var;
   std::vector<uint64_t>& patch_rays = work->rays;
-  if (options.progress) options.progress->advance(work->done_count());
+  if (options.progress) options.progress->advance(work->done.count());
 
   // Step 1: form-factor hit lists (geometry only) and direct irradiance per bin.
   loom::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
     enable_flush_denormals();
     std::vector<uint32_t> keys;
     for (size_t i = range.begin(); i != range.end(); ++i) {
-      if (work->is_done(i)) continue;
+      if (work->done.is_done(i)) continue;
       if (interrupted()) return;
       const Patch& patch = patches[i];
       if (patch.degenerate) {  // no area: it is never hit and leaves no radiance
-        work->mark_done(i);
+        work->done.mark_done(i);
         if (options.progress) options.progress->advance();
         if (work->after_patch) work->after_patch();
         continue;
@@ -243,7 +230,7 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
         irradiance_var[i * bin_count + k] = float(v_var * double(cos_nw) * double(cos_nw));
       }
       patch_rays[i] = rays;
-      work->mark_done(i);
+      work->done.mark_done(i);
       if (options.progress) options.progress->advance();
       if (work->after_patch) work->after_patch();
     }

@@ -36,6 +36,8 @@
 #include <functional>
 #include <vector>
 
+#include "baker/done_flags.h"
+
 #include "baker/periodic_tracer.h"
 #include "common/progress.h"
 #include "common/status.h"
@@ -84,7 +86,7 @@ struct InterreflectionWork {
   std::vector<std::vector<FormFactorHits>> hits;  // [2 patch + side], sorted by key
   std::vector<float> irradiance, irradiance_var;  // [patch][bin]: signed V |n.w| (> 0: front lit), its variance
   std::vector<uint64_t> rays;                     // [patch]
-  std::vector<uint8_t> done;                      // [patch]: 1 when done
+  DoneFlags done;                           // [patch]: 1 when done
   // Called by the worker that has just finished (and marked) a patch, from any thread.
   std::function<void()> after_patch;
   // Steps 2-3 once every patch's step 1 is done (only for more than one
@@ -101,9 +103,6 @@ struct InterreflectionWork {
   // Sized for `patches` patches and `options`, nothing done.
   static InterreflectionWork empty_for(size_t patches, const InterreflectionOptions& options);
   size_t patches() const { return done.size(); }
-  bool is_done(size_t patch) const;
-  void mark_done(size_t patch);
-  size_t done_count() const;
 };
 
 struct Interreflection {

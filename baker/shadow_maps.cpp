@@ -34,23 +34,10 @@ ShadowWork ShadowWork::empty_for(size_t patches, const ShadowOptions& options) {
   ShadowWork work;
   work.words_per_patch = static_cast<size_t>(shadow_words_per_patch(options.bins_per_axis));
   work.words.assign(patches * work.words_per_patch, 0);
-  work.done.assign(patches, 0);
+  work.done.reset(patches);
   return work;
 }
 
-bool ShadowWork::is_done(size_t patch) const {
-  return std::atomic_ref<uint8_t>(const_cast<uint8_t&>(done[patch])).load(std::memory_order_acquire) != 0;
-}
-
-void ShadowWork::mark_done(size_t patch) {
-  std::atomic_ref<uint8_t>(done[patch]).store(1, std::memory_order_release);
-}
-
-size_t ShadowWork::done_count() const {
-  size_t count = 0;
-  for (size_t patch = 0; patch < patches(); ++patch) count += is_done(patch) ? 1 : 0;
-  return count;
-}
 
 Result<ShadowMaps> bake_shadow_maps(const PeriodicScene& scene, const ShadowOptions& options) {
   if (options.bins_per_axis < kMinBinsPerAxis || options.bins_per_axis > kMaxBinsPerAxis)
@@ -78,7 +65,7 @@ Result<ShadowMaps> bake_shadow_maps(const PeriodicScene& scene, const ShadowOpti
              work->words.size() != patch_count * words_per_patch) {
     return error("shadow maps: the work in progress was sized for another sample or bin count");
   }
-  if (options.progress) options.progress->advance(work->done_count());
+  if (options.progress) options.progress->advance(work->done.count());
 
   loom::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
     enable_flush_denormals();
@@ -93,7 +80,7 @@ Result<ShadowMaps> bake_shadow_maps(const PeriodicScene& scene, const ShadowOpti
       const bool degenerate = !(ng_length > 0) || !std::isfinite(ng_length);
       const Vec3 normal = degenerate ? Vec3(0, 0, 1) : ng / ng_length;
       maps.sample_points[patch] = centroid;
-      if (work->is_done(patch)) continue;
+      if (work->done.is_done(patch)) continue;
       if (interrupted()) return;
 
       Rng rng(options.seed, patch);
@@ -125,7 +112,7 @@ Result<ShadowMaps> bake_shadow_maps(const PeriodicScene& scene, const ShadowOpti
         }
         if (2 * escaped > rays_per_bin) words[size_t(s) / 64] |= uint64_t(1) << (size_t(s) % 64);
       }
-      work->mark_done(patch);
+      work->done.mark_done(patch);
       if (options.progress) options.progress->advance();
       if (work->after_patch) work->after_patch();
     }

@@ -14,6 +14,8 @@
 #include <functional>
 #include <vector>
 
+#include "baker/done_flags.h"
+
 #include "baker/periodic_tracer.h"
 #include "common/progress.h"
 #include "common/status.h"
@@ -49,16 +51,13 @@ struct ShadowOptions {
 struct ShadowWork {
   size_t words_per_patch = 0;
   std::vector<uint64_t> words;  // [patch][words_per_patch]
-  std::vector<uint8_t> done;    // [patch]: 1 when done
+  DoneFlags done;         // [patch]: 1 when done
   // Called by the worker that has just finished (and marked) a patch, from any thread.
   std::function<void()> after_patch;
 
   // Sized for `patches` patches and `options`, nothing done.
   static ShadowWork empty_for(size_t patches, const ShadowOptions& options);
   size_t patches() const { return done.size(); }
-  bool is_done(size_t patch) const;
-  void mark_done(size_t patch);
-  size_t done_count() const;
 };
 
 // Bytes bake_shadow_maps allocates for `patch_count` micro-patches (the bit
