@@ -47,6 +47,22 @@ void put_section(std::string& out, uint32_t tag, Write&& write) {
   std::memcpy(out.data() + length_at, &length, sizeof(length));
 }
 
+// Appends the count of done units, then for each done unit its index and what
+// `write_unit(unit)` appends.
+template <typename WriteUnit>
+void put_done_units(std::string& out, const DoneFlags& done, WriteUnit&& write_unit) {
+  const size_t count_at = out.size();
+  put(out, uint64_t(0));
+  uint64_t count = 0;
+  for (size_t unit = 0; unit < done.size(); ++unit) {
+    if (!done.is_done(unit)) continue;
+    put(out, uint64_t(unit));
+    write_unit(unit);
+    ++count;
+  }
+  std::memcpy(out.data() + count_at, &count, sizeof(count));
+}
+
 // Bounds-checked reads from a byte range; any overrun sets failed().
 class Reader {
  public:
@@ -371,21 +387,14 @@ std::string encode_checkpoint(const CheckpointContents& c) {
     put_section(out, kTagBsdf, [&] {
       put(out, w.items_per_side);
       put(out, uint32_t(w.bins));
-      const size_t count_at = out.size();
-      put(out, uint64_t(0));
-      uint64_t done = 0;
       const size_t slice = size_t(w.bins) * 3;
-      for (uint64_t item = 0; item < w.items(); ++item) {
-        if (!w.done.is_done(item)) continue;
-        const size_t side = size_t(item / w.items_per_side), local = size_t(item % w.items_per_side);
-        put(out, item);
+      put_done_units(out, w.done, [&](size_t item) {
+        const size_t side = item / w.items_per_side, local = item % w.items_per_side;
         put_span(out, std::span<const float>(c.bsdf_tables[0 + side]->data() + local * slice, slice));
         put_span(out, std::span<const float>(c.bsdf_tables[2 + side]->data() + local * slice, slice));
         put(out, (*c.bsdf_tables[4 + side])[local]);
         put_span(out, std::span<const uint64_t>(w.tallies.data() + item * kGonioTallyWords, kGonioTallyWords));
-        ++done;
-      }
-      std::memcpy(out.data() + count_at, &done, sizeof(done));
+      });
     });
   }
   if (c.shadow != nullptr) {
@@ -393,17 +402,10 @@ std::string encode_checkpoint(const CheckpointContents& c) {
     put_section(out, kTagShadow, [&] {
       put(out, uint64_t(w.patches()));
       put(out, uint64_t(w.words_per_patch));
-      const size_t count_at = out.size();
-      put(out, uint64_t(0));
-      uint64_t done = 0;
-      for (size_t patch = 0; patch < w.patches(); ++patch) {
-        if (!w.done.is_done(patch)) continue;
-        put(out, uint64_t(patch));
+      put_done_units(out, w.done, [&](size_t patch) {
         put_span(out, std::span<const uint64_t>(c.shadow_words->data() + patch * w.words_per_patch,
                                                 w.words_per_patch));
-        ++done;
-      }
-      std::memcpy(out.data() + count_at, &done, sizeof(done));
+      });
     });
   }
   if (c.interreflection != nullptr) {
@@ -421,12 +423,7 @@ std::string encode_checkpoint(const CheckpointContents& c) {
     put_section(out, kTagInterreflectionWork, [&] {
       put(out, uint64_t(w.patches()));
       put(out, uint64_t(w.bin_count));
-      const size_t count_at = out.size();
-      put(out, uint64_t(0));
-      uint64_t done = 0;
-      for (size_t patch = 0; patch < w.patches(); ++patch) {
-        if (!w.done.is_done(patch)) continue;
-        put(out, uint64_t(patch));
+      put_done_units(out, w.done, [&](size_t patch) {
         put(out, w.rays[patch]);
         put_span(out, std::span<const float>(w.irradiance.data() + patch * w.bin_count, w.bin_count));
         put_span(out, std::span<const float>(w.irradiance_var.data() + patch * w.bin_count, w.bin_count));
@@ -438,9 +435,7 @@ std::string encode_checkpoint(const CheckpointContents& c) {
             put(out, h.count);
           }
         }
-        ++done;
-      }
-      std::memcpy(out.data() + count_at, &done, sizeof(done));
+      });
     });
     if (w.bounces_done >= 0) {
       put_section(out, kTagInterreflectionBounces, [&] {
