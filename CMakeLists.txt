@@ -52,10 +52,14 @@ if(LOOM_SANITIZE STREQUAL "address")
   target_link_options(loom_warnings INTERFACE -fsanitize=address,undefined)
 elseif(LOOM_SANITIZE STREQUAL "thread")
   # oneTBB's header templates (tbb::detail) are left uninstrumented: their tasks are
-  # handed between threads inside the uninstrumented libtbb (tests/sanitizers/).
+  # handed between threads inside the uninstrumented libtbb. TBB tells TSan of its
+  # hand-offs through ITT (TBB_USE_PROFILING_TOOLS=2, TBB_USE_ASSERT=1 and the
+  # collector loom_tsan_itt that every program links; tests/sanitizers/tsan_itt.cpp).
   target_compile_options(loom_warnings INTERFACE -fsanitize=thread -fno-omit-frame-pointer
     -fsanitize-ignorelist=${PROJECT_SOURCE_DIR}/tests/sanitizers/tsan-ignorelist.txt)
-  target_link_options(loom_warnings INTERFACE -fsanitize=thread)
+  target_compile_definitions(loom_warnings INTERFACE TBB_USE_PROFILING_TOOLS=2 TBB_USE_ASSERT=1)
+  target_link_options(loom_warnings INTERFACE -fsanitize=thread "LINKER:--no-as-needed")
+  target_link_libraries(loom_warnings INTERFACE loom_tsan_itt)
 elseif(NOT LOOM_SANITIZE STREQUAL "")
   message(FATAL_ERROR "LOOM_SANITIZE must be address, thread or empty, not '${LOOM_SANITIZE}'")
 endif()
@@ -73,4 +77,7 @@ add_subdirectory(formats)
 add_subdirectory(baker)
 add_subdirectory(renderer)
 add_subdirectory(tools)
+if(LOOM_SANITIZE STREQUAL "thread")
+  add_subdirectory(tests/sanitizers)
+endif()
 add_subdirectory(tests)

@@ -29,6 +29,7 @@
 #include "baker/goniophotometer.h"
 
 #include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 #include <xmmintrin.h>
 
 #include <algorithm>
@@ -41,7 +42,6 @@
 #include "common/bins.h"
 #include "common/check.h"
 #include "common/interrupt.h"
-#include "common/parallel.h"
 #include "common/rng.h"
 #include "common/sampling.h"
 #include "common/stats.h"
@@ -580,7 +580,7 @@ Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& opt
   const uint64_t items_per_side = uint64_t(gonio.cells()) * uint64_t(gonio.cells()) * uint64_t(gonio.bin_count());
   const uint64_t items = 2 * items_per_side;
   if (options.progress) options.progress->advance(work->done.count());
-  loom::parallel_for(tbb::blocked_range<uint64_t>(0, items, 1), [&](const tbb::blocked_range<uint64_t>& range) {
+  tbb::parallel_for(tbb::blocked_range<uint64_t>(0, items, 1), [&](const tbb::blocked_range<uint64_t>& range) {
     const ScopedFlushDenormals flush;
     for (uint64_t item = range.begin(); item != range.end(); ++item) {
       if (work->done.is_done(item)) continue;

@@ -17,10 +17,10 @@
 #include <numeric>
 
 #include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 
 #include "common/bins.h"
 #include "common/interrupt.h"
-#include "common/parallel.h"
 #include "common/rng.h"
 #include "common/sampling.h"
 
@@ -154,7 +154,7 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
   if (options.progress) options.progress->advance(work->done.count());
 
   // Step 1: form-factor hit lists (geometry only) and direct irradiance per bin.
-  loom::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
     enable_flush_denormals();
     std::vector<uint32_t> keys;
     for (size_t i = range.begin(); i != range.end(); ++i) {
@@ -253,7 +253,7 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
     std_error.assign(patch_count * bin_count * 3, 0.0f);
   }
   const double inv_rays = 1.0 / double(ff_rays);
-  if (!resumed_bounces) loom::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
+  if (!resumed_bounces) tbb::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
     // Per bin and channel, over i's rays: sum of B, sum of B^2, visibility variance.
     std::vector<double> sum, sum_sq, vis_var;
     for (size_t i = range.begin(); i != range.end(); ++i) {
@@ -336,7 +336,7 @@ Result<Interreflection> bake_interreflection(const PeriodicScene& scene, const I
     work->bounces_done = std::max(work->bounces_done, 0);
     const float inv = float(inv_rays);
     for (int bounce = work->bounces_done; bounce < std::max(options.bounces, 1); ++bounce) {
-      loom::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
+      tbb::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
         std::vector<float> gathered(2 * row);
         for (size_t i = range.begin(); i != range.end(); ++i) {
           if (interrupted()) return;

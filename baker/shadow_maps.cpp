@@ -10,10 +10,10 @@
 #include <utility>
 
 #include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 
 #include "common/bins.h"
 #include "common/interrupt.h"
-#include "common/parallel.h"
 #include "common/rng.h"
 #include "formats/pack.h"
 
@@ -67,7 +67,7 @@ Result<ShadowMaps> bake_shadow_maps(const PeriodicScene& scene, const ShadowOpti
   }
   if (options.progress) options.progress->advance(work->done.count());
 
-  loom::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, patch_count), [&](const tbb::blocked_range<size_t>& range) {
     enable_flush_denormals();
     std::vector<uint32_t> rows(static_cast<size_t>(rays_per_bin));
     for (size_t patch = range.begin(); patch != range.end(); ++patch) {

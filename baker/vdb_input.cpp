@@ -12,6 +12,7 @@
 #include <new>
 #include <string>
 #include <system_error>
+#include <utility>
 #include <vector>
 
 #include <openvdb/io/Stream.h>
@@ -23,6 +24,17 @@
 
 #include "common/atomic_file.h"
 #include "common/rng.h"
+
+#if defined(__SANITIZE_THREAD__)
+#define LOOM_TSAN 1
+#elif defined(__has_feature)
+#if __has_feature(thread_sanitizer)
+#define LOOM_TSAN 1
+#endif
+#endif
+#if defined(LOOM_TSAN)
+#include <tbb/task_arena.h>
+#endif
 
 namespace loom::bake {
 namespace {
@@ -105,9 +117,7 @@ Status check_pebbles(const PebblesOptions& o) {
   return Status::ok();
 }
 
-}  // namespace
-
-Result<Mesh> load_vdb_level_set(const fs::path& path, const std::string& grid_name, uint64_t max_active_voxels) {
+Result<Mesh> load_level_set_here(const fs::path& path, const std::string& grid_name, uint64_t max_active_voxels) {
   initialize_openvdb();
   const std::string name = path.string();
   std::error_code ec;
@@ -222,7 +232,7 @@ Result<Mesh> load_vdb_level_set(const fs::path& path, const std::string& grid_na
   return mesh;
 }
 
-Status write_periodic_pebbles(const fs::path& path, const PebblesOptions& options) {
+Status write_pebbles_here(const fs::path& path, const PebblesOptions& options) {
   LOOM_RETURN_IF_ERROR(check_pebbles(options));
   initialize_openvdb();
   const double voxel = 1.0 / options.voxels_per_tile;
@@ -288,8 +298,8 @@ Status write_periodic_pebbles(const fs::path& path, const PebblesOptions& option
   }
 }
 
-Status write_test_level_set(const fs::path& path, TestGrid kind, Vec3 center, float radius, float voxel_size,
-                            const std::string& grid_name) {
+Status write_test_level_set_here(const fs::path& path, TestGrid kind, Vec3 center, float radius, float voxel_size,
+                                 const std::string& grid_name) {
   initialize_openvdb();
   if (!(radius > 0) || !(voxel_size > 0))
     return error("{}: the test sphere needs a positive radius and voxel size", path.string());
@@ -309,6 +319,39 @@ Status write_test_level_set(const fs::path& path, TestGrid kind, Vec3 center, fl
   } catch (const std::exception& e) {
     return error("{}: building the test level set failed: {}", path.string(), e.what());
   }
+}
+
+// Under ThreadSanitizer, OpenVDB runs on the calling thread alone. Part of its
+// parallel code is compiled into libopenvdb.so, whose TBB waits neither are
+// instrumented nor tell TSan (tests/sanitizers/tsan_itt.cpp) that the loop has
+// ended, while its tasks run the instrumented copies of TBB's templates in Loom's
+// program: the caller's stack, reused after the wait, was reported as raced with
+// the tasks' completion counts. A one-thread arena keeps every OpenVDB loop on
+// this thread; Loom's own code here is single-threaded either way. Other builds
+// call straight through.
+template <typename Call>
+auto run_openvdb(Call&& call) {
+#if defined(LOOM_TSAN)
+  tbb::task_arena this_thread_only(1);
+  return this_thread_only.execute(std::forward<Call>(call));
+#else
+  return call();
+#endif
+}
+
+}  // namespace
+
+Result<Mesh> load_vdb_level_set(const fs::path& path, const std::string& grid_name, uint64_t max_active_voxels) {
+  return run_openvdb([&] { return load_level_set_here(path, grid_name, max_active_voxels); });
+}
+
+Status write_periodic_pebbles(const fs::path& path, const PebblesOptions& options) {
+  return run_openvdb([&] { return write_pebbles_here(path, options); });
+}
+
+Status write_test_level_set(const fs::path& path, TestGrid kind, Vec3 center, float radius, float voxel_size,
+                            const std::string& grid_name) {
+  return run_openvdb([&] { return write_test_level_set_here(path, kind, center, radius, voxel_size, grid_name); });
 }
 
 }  // namespace loom::bake

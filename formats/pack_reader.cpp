@@ -19,8 +19,8 @@
 #include <cstring>
 #include <numeric>
 
+#include <tbb/parallel_for.h>
 
-#include "common/parallel.h"
 #include "formats/pack.h"
 #include "formats/pack_generated.h"
 #include "formats/pack_layout.h"
@@ -403,7 +403,7 @@ std::span<const uint64_t> PackReader::shape(BlobKind kind, int level) const {
 Status PackReader::verify() const {
   const Impl& m = impl();
   std::vector<Status> results(m.blobs.size());
-  loom::parallel_for(size_t{0}, m.blobs.size(), [&](size_t i) {
+  tbb::parallel_for(size_t{0}, m.blobs.size(), [&](size_t i) {
     results[i] = m.check_blob(i);
     if (results[i]) m.checked[i].store(true, std::memory_order_release);
   });

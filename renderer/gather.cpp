@@ -12,12 +12,12 @@
 #include <vector>
 
 #include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/task_arena.h>
 
 #include "common/bins.h"
 #include "common/interrupt.h"
-#include "common/parallel.h"
 #include "common/periodic_tracer.h"
 #include "common/progress.h"
 #include "common/rng.h"
@@ -836,7 +836,7 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
   const Timer timer;
   tbb::task_arena arena(options.threads > 0 ? options.threads : tbb::task_arena::automatic);
   arena.execute([&] {
-    loom::parallel_for(tbb::blocked_range<int>(0, tile_count), [&](const tbb::blocked_range<int>& range) {
+    tbb::parallel_for(tbb::blocked_range<int>(0, tile_count), [&](const tbb::blocked_range<int>& range) {
       enable_flush_denormals();
       Scratch& scratch = scratch_of.local();
       for (int tile = range.begin(); tile != range.end() && !interrupted(); ++tile) {

@@ -7,10 +7,10 @@
 #include <vector>
 
 #include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
 #include "common/interrupt.h"
-#include "common/parallel.h"
 #include "common/progress.h"
 #include "common/rng.h"
 #include "common/sampling.h"
@@ -153,7 +153,7 @@ Result<Image> render_path(const RenderScene& scene, const SceneCamera& camera_de
 
   tbb::task_arena arena(options.threads > 0 ? options.threads : tbb::task_arena::automatic);
   arena.execute([&] {
-    loom::parallel_for(tbb::blocked_range<int>(0, tile_count), [&](const tbb::blocked_range<int>& range) {
+    tbb::parallel_for(tbb::blocked_range<int>(0, tile_count), [&](const tbb::blocked_range<int>& range) {
       enable_flush_denormals();
       PathTracerCounters counters;
       std::vector<uint32_t> rows(static_cast<size_t>(spp));

@@ -10,13 +10,13 @@
 #include <sys/stat.h>
 
 #include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/task_arena.h>
 
 #include "common/bins.h"
 #include "common/interrupt.h"
 #include "common/mesh.h"
-#include "common/parallel.h"
 #include "common/rng.h"
 #include "formats/pack.h"
 #include "renderer/camera.h"
@@ -339,7 +339,7 @@ class RadiositySolver {
 
   void gather() {
     gathered.assign(rad_.size(), Rgb());
-    loom::parallel_for(tbb::blocked_range<size_t>(0, nodes_.size()), [&](const tbb::blocked_range<size_t>& range) {
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, nodes_.size()), [&](const tbb::blocked_range<size_t>& range) {
       if (interrupted()) return;
       for (size_t n = range.begin(); n != range.end(); ++n) {
         const Node& node = nodes_[n];
@@ -457,7 +457,7 @@ class RadiositySolver {
 
   double push_pull_all(float floor) {
     tbb::enumerable_thread_specific<double> changes(0.0);
-    loom::parallel_for(tbb::blocked_range<uint32_t>(0, uint32_t(sol_.patch_count_)),
+    tbb::parallel_for(tbb::blocked_range<uint32_t>(0, uint32_t(sol_.patch_count_)),
                       [&](const tbb::blocked_range<uint32_t>& range) {
                         double& change = changes.local();
                         std::vector<Rgb> zero;
@@ -805,7 +805,7 @@ class RadiositySolver {
 
   void gather_clusters() {
     // Patches receiving from clusters (or patches into clusters' alpha-links).
-    loom::parallel_for(tbb::blocked_range<size_t>(0, nodes_.size()), [&](const tbb::blocked_range<size_t>& range) {
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, nodes_.size()), [&](const tbb::blocked_range<size_t>& range) {
       for (size_t n = range.begin(); n != range.end(); ++n) {
         if (n >= cluster_in.size() || cluster_in[n].empty()) continue;
         Rgb* g = &gathered[nodes_[n].offset];
@@ -838,7 +838,7 @@ class RadiositySolver {
         ++end_depth;
       }
       starts.push_back(end_depth);
-      loom::parallel_for(size_t(0), starts.size() - 1, [&](size_t g) {
+      tbb::parallel_for(size_t(0), starts.size() - 1, [&](size_t g) {
         if (interrupted()) return;
         for (size_t li = starts[g]; li < starts[g + 1]; ++li) {
           const ClusterLink& l = cluster_rx[li];
@@ -1342,7 +1342,7 @@ Image render_radiosity_preview(const RadiositySolution& solution, const SceneCam
   const PinholeCamera cam(camera, width, height);
   const int cells = std::max(grid, 1);
   const auto& nodes = solution.nodes_;
-  loom::parallel_for(tbb::blocked_range<int>(0, height), [&](const tbb::blocked_range<int>& rows) {
+  tbb::parallel_for(tbb::blocked_range<int>(0, height), [&](const tbb::blocked_range<int>& rows) {
     enable_flush_denormals();
     for (int y = rows.begin(); y != rows.end(); ++y)
       for (int x = 0; x < width; ++x) {

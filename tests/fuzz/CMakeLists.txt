@@ -22,6 +22,17 @@ set(loom_fuzz_inputs_obj ${regressions}/obj ${PROJECT_SOURCE_DIR}/assets/scenes/
 set(loom_fuzz_inputs_mtl ${regressions}/mtl ${PROJECT_SOURCE_DIR}/assets/samples)
 set(loom_fuzz_inputs_ply ${regressions}/ply ${PROJECT_SOURCE_DIR}/assets/scenes/column.ply)
 set(loom_fuzz_inputs_vdb ${regressions}/vdb ${seeds}/vdb)
+if(LOOM_SANITIZE STREQUAL "thread")
+  # OpenVDB allocates a block size read from the file before reading the block;
+  # the harness turns such an allocation into bad_alloc by replacing operator new,
+  # which TSan's runtime does not allow, and TSan's own allocator aborts the
+  # process on it ("allocation-size-too-big") where a Release build throws. The
+  # asan and release trees replay that input; the tsan tree, where OpenVDB runs on
+  # one thread (baker/vdb_input.cpp), replays the others.
+  file(GLOB loom_fuzz_inputs_vdb CONFIGURE_DEPENDS ${regressions}/vdb/*)
+  list(FILTER loom_fuzz_inputs_vdb EXCLUDE REGEX "blosc-block-size-petabytes")
+  list(APPEND loom_fuzz_inputs_vdb ${seeds}/vdb)
+endif()
 # Targets whose seeds are generated (LOOM_FUZZ_WRITE_SEED=DIR makes the target write them).
 set(loom_fuzz_generated_seeds pack_reader vdb)
 

@@ -21,6 +21,21 @@
 // harness gives every allocation over 512 MiB (below libFuzzer's 2 GiB memory limit) the
 // behaviour of an impossible one, so that the
 // fuzzer goes on past OpenVDB's allocation to what Loom does with the failure.
+// ThreadSanitizer's runtime defines every operator new and delete itself (ASan's
+// may be replaced), so the tsan tree's replay keeps TSan's, whose allocator
+// refuses sizes over its own limit.
+#if defined(__SANITIZE_THREAD__)
+#define LOOM_HARNESS_ALLOCATOR 0
+#elif defined(__has_feature)
+#if __has_feature(thread_sanitizer)
+#define LOOM_HARNESS_ALLOCATOR 0
+#endif
+#endif
+#ifndef LOOM_HARNESS_ALLOCATOR
+#define LOOM_HARNESS_ALLOCATOR 1
+#endif
+
+#if LOOM_HARNESS_ALLOCATOR
 namespace {
 
 constexpr size_t kHarnessAllocationLimit = size_t(512) << 20;
@@ -60,6 +75,7 @@ void operator delete(void* p, size_t, std::align_val_t) noexcept { std::free(p);
 void operator delete[](void* p, size_t, std::align_val_t) noexcept { std::free(p); }
 void operator delete(void* p, std::align_val_t, const std::nothrow_t&) noexcept { std::free(p); }
 void operator delete[](void* p, std::align_val_t, const std::nothrow_t&) noexcept { std::free(p); }
+#endif  // LOOM_HARNESS_ALLOCATOR
 
 namespace {
 

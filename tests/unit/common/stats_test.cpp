@@ -73,7 +73,12 @@ TEST(Stats, MemoryFigures) {
   const uint64_t before = current_resident_bytes();
   EXPECT_GT(before, 0u);
   constexpr size_t kTouched = size_t(32) << 20;
-  std::vector<char> block(kTouched, 1);
+  // Every page written through a volatile pointer: clang drops the fill of a
+  // vector whose contents are never read back, so std::vector<char>(n, 1) alone
+  // left the pages untouched in clang builds (the tsan preset failed here).
+  std::vector<char> block(kTouched);
+  volatile char* pages = block.data();
+  for (size_t i = 0; i < kTouched; i += 4096) pages[i] = 1;
   const uint64_t during = current_resident_bytes();
   const uint64_t peak = peak_resident_bytes();
   EXPECT_GE(during + kCounterLag, before + kTouched);

@@ -1,0 +1,68 @@
+// tsan_canary: shows that the tsan tree reports a real race between TBB tasks and
+// no false one (tests/sanitizers/CMakeLists.txt runs both modes under ctest).
+//   tsan_canary clean  the caller fills a vector, tasks update disjoint elements,
+//                      the caller reuses its stack and reads the vector back; also
+//                      inside an explicit arena and with nested loops. No report.
+//   tsan_canary race   every task adds into one counter without a lock: TSan must
+//                      report a data race (and so exit non-zero).
+#include <cstdio>
+#include <cstring>
+#include <vector>
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+namespace {
+
+// Writes over the stack that the last loop's task tree used.
+__attribute__((noinline)) long scribble_stack() {
+  volatile char block[16384];
+  for (size_t i = 0; i < sizeof(block); ++i) block[i] = char(i);
+  return block[100];
+}
+
+long clean_loops() {
+  long total = 0;
+  for (int round = 0; round < 100; ++round) {
+    std::vector<long> values(4096, round);
+    tbb::parallel_for(size_t{0}, values.size(), [&](size_t i) { values[i] += long(i % 7); });
+    total += scribble_stack();
+    for (long v : values) total += v;
+  }
+  tbb::task_arena arena(2);
+  arena.execute([&] {
+    std::vector<std::vector<long>> rows(64, std::vector<long>(256, 1));
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, rows.size()), [&](const tbb::blocked_range<size_t>& r) {
+      for (size_t row = r.begin(); row != r.end(); ++row)
+        tbb::parallel_for(size_t{0}, rows[row].size(), [&](size_t i) { rows[row][i] *= long(row + 1); });
+    });
+    total += scribble_stack();
+    for (const auto& row : rows)
+      for (long v : row) total += v;
+  });
+  return total;
+}
+
+long racy_loop() {
+  long shared = 0;
+  tbb::parallel_for(tbb::blocked_range<int>(0, 1 << 16, 256), [&](const tbb::blocked_range<int>& r) {
+    for (int i = r.begin(); i != r.end(); ++i) shared += i % 3;  // the planted race
+  });
+  return shared;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc == 2 && std::strcmp(argv[1], "clean") == 0) {
+    std::printf("clean loops: %ld\n", clean_loops());
+    return 0;
+  }
+  if (argc == 2 && std::strcmp(argv[1], "race") == 0) {
+    std::printf("racy loop: %ld\n", racy_loop());
+    return 0;
+  }
+  std::fprintf(stderr, "usage: tsan_canary clean|race\n");
+  return 2;
+}
