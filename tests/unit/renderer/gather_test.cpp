@@ -825,7 +825,10 @@ TEST(GatherSeams, LargeEpsGatherShowsSeamsSmallRemovesThem) {
   EXPECT_GT(m[1].list_mean, 0.0);
   // Pairs across leaves lie where the quadtree is fine, where the light varies,
   // so even a seam-free image has a ratio above 1: the control's (measured 1.41).
-  // 1.2 x the control allows ~5 standard errors of a mean over 562 pairs.
+  // 1.2 x the control allows ~5 standard errors of a mean over 562 pairs. Over 16
+  // seeds (reference, gathers and control shifted together) the ratios were
+  // 2.14 +- 0.14 (sd) x the control's with eps_gather 10 (lowest 1.80) and
+  // 0.97 +- 0.05 x with 0.01 (highest 1.04): both bounds are 4.4 sd away.
   const double control_ratio = control.boundary / control.interior;
   EXPECT_GT(m[0].boundary / m[0].interior, 1.5 * control_ratio);
   EXPECT_LT(m[1].boundary / m[1].interior, 1.2 * control_ratio);

@@ -1,6 +1,7 @@
 // The reference path tracer against analytic answers and its own statistics.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 
@@ -120,26 +121,33 @@ TEST(PathTracer, SameSeedSameImageOnAnyThreadCount) {
   EXPECT_NE(a.image.pixels(), d.image.pixels());
 }
 
-// Mean squared error of the small Cornell box against a reference of another seed,
-// fitted as a log-log slope over `spps`.
-double mse_slope(bool stratify, std::initializer_list<int> spps, int ref_spp) {
+// The log-log slope of the small Cornell box's error over `spps`. At each spp,
+// pairs of renders of independent seeds are compared: their mean squared
+// difference over every pixel-channel has expectation exactly 2 sigma^2(spp),
+// twice the mean variance of one render, with no reference render and so no
+// floor of its own noise. Low spp counts average more pairs (512 / spp), so that
+// each point costs about the same and none dominates the fit's scatter.
+double error_slope(bool stratify, std::initializer_list<int> spps, int side, uint64_t seed) {
   auto scene = load_scene(std::string(LOOM_SOURCE_DIR) + "/assets/scenes/cornell_box.json");
   EXPECT_TRUE(scene.is_ok()) << scene.message();
-  scene->camera.width = 24;
-  scene->camera.height = 24;
-  const Rendered ref = render(*scene, ref_spp, 1000, 0, stratify);
+  scene->camera.width = side;
+  scene->camera.height = side;
   std::vector<double> xs, ys;
   for (int spp : spps) {
-    const Rendered test = render(*scene, spp, 77, 0, stratify);
-    double mse = 0;
-    for (size_t i = 0; i < ref.image.pixels().size(); ++i)
-      for (int c = 0; c < 3; ++c) {
-        const double d = double(test.image.pixels()[i][c]) - double(ref.image.pixels()[i][c]);
-        mse += d * d;
-      }
-    mse /= double(ref.image.pixels().size() * 3);
+    const int pairs = std::max(1, 512 / spp);
+    double msd = 0;
+    for (int k = 0; k < pairs; ++k, seed += 2) {
+      const Rendered a = render(*scene, spp, seed, 0, stratify);
+      const Rendered b = render(*scene, spp, seed + 1, 0, stratify);
+      for (size_t i = 0; i < a.image.pixels().size(); ++i)
+        for (int c = 0; c < 3; ++c) {
+          const double d = double(a.image.pixels()[i][c]) - double(b.image.pixels()[i][c]);
+          msd += d * d;
+        }
+    }
+    msd /= double(size_t(pairs) * size_t(side) * size_t(side) * 3);
     xs.push_back(std::log(double(spp)));
-    ys.push_back(std::log(mse));
+    ys.push_back(std::log(msd));
   }
   double mx = 0, my = 0;
   for (size_t i = 0; i < xs.size(); ++i) {
@@ -151,21 +159,25 @@ double mse_slope(bool stratify, std::initializer_list<int> spps, int ref_spp) {
     sxy += (xs[i] - mx) * (ys[i] - my);
     sxx += (xs[i] - mx) * (xs[i] - mx);
   }
-  std::printf("MSE log-log slope (%s): %.3f\n", stratify ? "stratified" : "independent", sxy / sxx);
+  std::printf("error log-log slope (%s): %.3f\n", stratify ? "stratified" : "independent", sxy / sxx);
   return sxy / sxx;
 }
 
-// With independent samples the expected MSE is sigma^2/spp + sigma^2/ref_spp: over
-// 4..256 spp against 16384 the fitted slope is -0.99. The MSE estimates average
-// 1728 pixel-channels, so their scatter (~5-10% with the box's heavy tails) moves
-// the slope by a few hundredths; 0.1 is a 3-sigma-or-more allowance.
+// The box's per-sample radiance is heavy-tailed (rare bright paths), so the
+// error at one spp is dominated by a few pixel-channels and its scatter barely
+// falls with more pixels: over 16 seed pairs the slope with independent samples
+// was -1.04 +- 0.08 (sd) at 32 x 32 pixels and -1.05 +- 0.09 at 48 x 48. (The
+// earlier form, 4..256 spp against one 16384-spp reference, gave -1.00 +- 0.22
+// over 16 seeds: its +-0.1 held for the one seed it ran.) The bounds are 3.2 sd
+// or more from those means: slope -1 +- 0.3 with independent samples, and with
+// stratified pixel positions, which converge faster at edges (-1.21 +- 0.10 at
+// 32 x 32), below -0.9.
 TEST(PathTracer, ErrorFallsLikeOneOverSpp) {
-  EXPECT_NEAR(mse_slope(false, {4, 16, 64, 256}, 16384), -1.0, 0.1);
+  EXPECT_NEAR(error_slope(false, {16, 64, 256, 1024}, 32, 77), -1.0, 0.3);
 }
 
-// Stratified pixel positions converge at least as fast (edges converge faster).
 TEST(PathTracer, StratifiedErrorFallsAtLeastAsFast) {
-  EXPECT_LT(mse_slope(true, {4, 16, 64, 256}, 16384), -0.9);
+  EXPECT_LT(error_slope(true, {16, 64, 256, 1024}, 32, 77), -0.9);
 }
 
 // A flat tile pack: the path tracer reads only its micro-geometry.
