@@ -58,6 +58,8 @@ elseif(LOOM_SANITIZE STREQUAL "thread")
   target_compile_options(loom_warnings INTERFACE -fsanitize=thread -fno-omit-frame-pointer
     -fsanitize-ignorelist=${PROJECT_SOURCE_DIR}/tests/sanitizers/tsan-ignorelist.txt)
   target_compile_definitions(loom_warnings INTERFACE TBB_USE_PROFILING_TOOLS=2 TBB_USE_ASSERT=1)
+  # --no-as-needed: programs call nothing in the collector; its constructor and
+  # libtbb's dlopen use it.
   target_link_options(loom_warnings INTERFACE -fsanitize=thread "LINKER:--no-as-needed")
   target_link_libraries(loom_warnings INTERFACE loom_tsan_itt)
 elseif(NOT LOOM_SANITIZE STREQUAL "")

@@ -24,14 +24,8 @@
 
 #include "common/atomic_file.h"
 #include "common/rng.h"
+#include "common/sanitizers.h"
 
-#if defined(__SANITIZE_THREAD__)
-#define LOOM_TSAN 1
-#elif defined(__has_feature)
-#if __has_feature(thread_sanitizer)
-#define LOOM_TSAN 1
-#endif
-#endif
 #if defined(LOOM_TSAN)
 #include <tbb/task_arena.h>
 #endif

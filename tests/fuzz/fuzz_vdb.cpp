@@ -12,6 +12,7 @@
 #include <new>
 
 #include "baker/vdb_input.h"
+#include "common/sanitizers.h"
 #include "tests/fuzz/fuzz_input.h"
 
 // OpenVDB allocates block sizes read from the file (io::bloscFromStream) before
@@ -21,21 +22,11 @@
 // harness gives every allocation over 512 MiB (below libFuzzer's 2 GiB memory limit) the
 // behaviour of an impossible one, so that the
 // fuzzer goes on past OpenVDB's allocation to what Loom does with the failure.
-// ThreadSanitizer's runtime defines every operator new and delete itself (ASan's
-// may be replaced), so the tsan tree's replay keeps TSan's, whose allocator
-// refuses sizes over its own limit.
-#if defined(__SANITIZE_THREAD__)
-#define LOOM_HARNESS_ALLOCATOR 0
-#elif defined(__has_feature)
-#if __has_feature(thread_sanitizer)
-#define LOOM_HARNESS_ALLOCATOR 0
-#endif
-#endif
-#ifndef LOOM_HARNESS_ALLOCATOR
-#define LOOM_HARNESS_ALLOCATOR 1
-#endif
-
-#if LOOM_HARNESS_ALLOCATOR
+// ThreadSanitizer's runtime defines every operator new and delete itself and
+// does not let a program replace them (ASan's does), so the tsan tree's replay
+// keeps TSan's (tests/fuzz/CMakeLists.txt leaves the one input that needs the
+// harness's out of it).
+#if !defined(LOOM_TSAN)
 namespace {
 
 constexpr size_t kHarnessAllocationLimit = size_t(512) << 20;
@@ -75,7 +66,7 @@ void operator delete(void* p, size_t, std::align_val_t) noexcept { std::free(p);
 void operator delete[](void* p, size_t, std::align_val_t) noexcept { std::free(p); }
 void operator delete(void* p, std::align_val_t, const std::nothrow_t&) noexcept { std::free(p); }
 void operator delete[](void* p, std::align_val_t, const std::nothrow_t&) noexcept { std::free(p); }
-#endif  // LOOM_HARNESS_ALLOCATOR
+#endif  // !LOOM_TSAN
 
 namespace {
 

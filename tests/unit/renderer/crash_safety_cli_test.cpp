@@ -33,6 +33,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "common/sanitizers.h"
 #include "formats/pack.h"
 #include "tests/unit/cli_support.h"
 
@@ -50,14 +51,8 @@ const char* const kTinyBake =
     "--levels 1 --bins 2 --samples 4 --bounces 2 --microfacets 8 --shadow-rays 1 --form-factor-rays 1 -q";
 
 // ASan and TSan builds (their memory figures are the instrumentation's).
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#if defined(LOOM_ASAN) || defined(LOOM_TSAN)
 constexpr bool kSanitizedBuild = true;
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
-constexpr bool kSanitizedBuild = true;
-#else
-constexpr bool kSanitizedBuild = false;
-#endif
 #else
 constexpr bool kSanitizedBuild = false;
 #endif
