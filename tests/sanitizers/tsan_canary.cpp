@@ -3,10 +3,13 @@
 //   tsan_canary clean  the caller fills a vector, tasks update disjoint elements,
 //                      the caller reuses its stack and reads the vector back; also
 //                      inside an explicit arena and with nested loops. No report.
-//   tsan_canary race   every task adds into one counter without a lock: TSan must
-//                      report a data race (and so exit non-zero).
+//   tsan_canary race   two tasks that run at once add into one counter without a
+//                      lock: TSan must report a data race (and so exit non-zero).
+#include <atomic>
+#include <chrono>
 #include <cstdio>
 #include <cstring>
+#include <thread>
 #include <vector>
 
 #include <tbb/blocked_range.h>
@@ -44,11 +47,23 @@ long clean_loops() {
   return total;
 }
 
+// Two tasks, each waiting (up to 30 s) until both have started, so that two
+// threads really run them at once whatever the machine's load (a loop of many
+// small tasks ran on one thread under a loaded ctest, and nothing raced). The
+// wait uses relaxed atomics, which order nothing for TSan.
 long racy_loop() {
   long shared = 0;
-  tbb::parallel_for(tbb::blocked_range<int>(0, 1 << 16, 256), [&](const tbb::blocked_range<int>& r) {
-    for (int i = r.begin(); i != r.end(); ++i) shared += i % 3;  // the planted race
-  });
+  std::atomic<int> started{0};
+  tbb::parallel_for(
+      tbb::blocked_range<int>(0, 2, 1),
+      [&](const tbb::blocked_range<int>& r) {
+        started.fetch_add(1, std::memory_order_relaxed);
+        const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+        while (started.load(std::memory_order_relaxed) < 2 && std::chrono::steady_clock::now() < give_up)
+          std::this_thread::yield();
+        shared += long(r.size());  // the planted race
+      },
+      tbb::simple_partitioner());
   return shared;
 }
 
