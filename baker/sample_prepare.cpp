@@ -173,7 +173,7 @@ double triangle_area(const Mesh& mesh, size_t t) {
   const Vec3 a = mesh.positions[mesh.indices[3 * t]], b = mesh.positions[mesh.indices[3 * t + 1]],
              c = mesh.positions[mesh.indices[3 * t + 2]];
   const Vec3 n = cross(b - a, c - a);
-  const double x = n.x, y = n.y, z = n.z;
+  const double x = double(n.x), y = double(n.y), z = double(n.z);
   return 0.5 * std::sqrt(x * x + y * y + z * z);
 }
 

@@ -26,7 +26,7 @@ constexpr std::array<unsigned, 4> kSideBits{kX0, kX1, kY0, kY1};
 struct D3 {
   double x = 0, y = 0, z = 0;
 };
-D3 to_d3(Vec3 v) { return {v.x, v.y, v.z}; }
+D3 to_d3(Vec3 v) { return {double(v.x), double(v.y), double(v.z)}; }
 D3 operator-(D3 a, D3 b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
 double dot(D3 a, D3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
 double distance(D3 a, D3 b) { return std::sqrt(dot(a - b, a - b)); }

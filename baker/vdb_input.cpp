@@ -264,7 +264,7 @@ Status write_pebbles_here(const fs::path& path, const PebblesOptions& options) {
 
   try {
     // The ground spans well past the tile so that its own sides are clipped away.
-    const double t = options.ground_thickness;
+    const double t = double(options.ground_thickness);
     openvdb::FloatGrid::Ptr grid =
         make_box_level_set(openvdb::Vec3d(-0.25, -0.25, -t), openvdb::Vec3d(1.25, 1.25, 0.0), voxel);
     // Every copy that comes within `margin` of the tile joins the union, so that
@@ -301,7 +301,7 @@ Status write_test_level_set_here(const fs::path& path, TestGrid kind, Vec3 cente
     openvdb::FloatGrid::Ptr grid;
     if (kind == TestGrid::kEmptyLevelSet) {
       grid = openvdb::FloatGrid::create(kHalfWidthVoxels * voxel_size);
-      grid->setTransform(openvdb::math::Transform::createLinearTransform(voxel_size));
+      grid->setTransform(openvdb::math::Transform::createLinearTransform(double(voxel_size)));
       grid->setGridClass(openvdb::GRID_LEVEL_SET);
     } else {
       grid = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(

@@ -51,7 +51,7 @@ Vec3 direction_from_angles(const DirectionAngles& angles, Side side) {
 }
 
 DirectionAngles angles_of(Vec3 d) {
-  const double x = d.x, y = d.y, z = std::fabs(double(d.z));
+  const double x = double(d.x), y = double(d.y), z = std::fabs(double(d.z));
   const double rho = std::hypot(x, y);
   DirectionAngles a;
   a.theta_deg = std::atan2(rho, z) * kDegrees;

@@ -282,7 +282,7 @@ Status draw_lobes(Context& ctx, const BsdfTableView& table, bool transmission) {
     const std::string title = fmt::format("{} LIGHT FROM {} DEG", kind, num(theta));
     LOOM_RETURN_IF_ERROR(draw_lobe(ctx, values[k], vmax, transmission, w, file, title,
                                    fmt::format("FRONT, LEVEL {}, PHI {}, BIN {}, MAX {} /SR", o.level,
-                                               num(o.lobe_phi_deg), in_bins[k], num(vmax))));
+                                               num(o.lobe_phi_deg), in_bins[k], num(double(vmax)))));
     const float this_max = max_of(values[k]);
     ctx.report.pictures.back().caption = fmt::format(
         "Level-{} {} for light arriving from the front at theta {}°, phi {}° (incident bin {}, the "
@@ -294,7 +294,7 @@ Status draw_lobes(Context& ctx, const BsdfTableView& table, bool transmission) {
         o.level, kind, num(theta), num(o.lobe_phi_deg), in_bins[k], kind,
         transmission ? "Exit directions are on the back side, so the lobe hangs below the plane."
                      : "Exit directions are on the front side.",
-        num(vmax), num(this_max));
+        num(double(vmax)), num(double(this_max)));
   }
 
   // Equal-area maps, one disk per incident direction.
@@ -312,7 +312,7 @@ Status draw_lobes(Context& ctx, const BsdfTableView& table, bool transmission) {
     // Reflection: mark where light comes from; transmission: the straight-through direction.
     mark_direction(canvas, cx, cy, float(kRadius), transmission ? Vec3(-w.x, -w.y, w.z) : w);
   }
-  draw_colour_bar(canvas, 20, 252, canvas.width() - 40, bar_max, "/SR");
+  draw_colour_bar(canvas, 20, 252, canvas.width() - 40, double(bar_max), "/SR");
   const std::string file = lower + "_maps.png";
   return ctx.save(
       canvas, file, kind + " per exit bin",
@@ -325,7 +325,7 @@ Status draw_lobes(Context& ctx, const BsdfTableView& table, bool transmission) {
                   transmission ? "the straight-through direction (the incident direction "
                                  "continued through the plane)"
                                : "the incident direction",
-                  num(bar_max)));
+                  num(double(bar_max))));
 }
 
 Status draw_plane_of_incidence(Context& ctx, const BsdfTableView& brdf, const BsdfTableView& btdf) {
@@ -342,7 +342,7 @@ Status draw_plane_of_incidence(Context& ctx, const BsdfTableView& brdf, const Bs
     up_max = std::max(up_max, max_of(up.back()));
     down_max = std::max(down_max, max_of(down.back()));
   }
-  const double up_scale = nice_ceiling(up_max), down_scale = nice_ceiling(down_max);
+  const double up_scale = nice_ceiling(double(up_max)), down_scale = nice_ceiling(double(down_max));
   // Reference circles at half and full scale, the horizon and the normal.
   for (const float f : {0.5f, 1.0f}) canvas.circle(kCx, kCy, kR * f, kLightGrey, 1.0f);
   canvas.line(kCx - kR - 10, kCy, kCx + kR + 10, kCy, kGrey, 1.2f);
@@ -390,7 +390,7 @@ Status draw_plane_of_incidence(Context& ctx, const BsdfTableView& brdf, const Bs
                   "1/sr for the BRDF and {} 1/sr for the BTDF, the inner one half of that; the "
                   "largest values are {} and {} 1/sr.",
                   o.level, num(o.lobe_phi_deg), fmt::join(o.lobe_thetas_deg, "°, "), num(up_scale),
-                  num(down_scale), num(up_max), num(down_max)));
+                  num(down_scale), num(double(up_max)), num(double(down_max))));
 }
 
 Status draw_transparency(Context& ctx, const TransparencyView& front, const TransparencyView& back) {
@@ -413,7 +413,7 @@ Status draw_transparency(Context& ctx, const TransparencyView& front, const Tran
       values[k].push_back((*curves[k].view)(0, 0, bin));
       vmax = std::max(vmax, values[k].back());
     }
-  const double ymax = std::min(1.0, nice_ceiling(std::max(vmax, 1e-3f)));
+  const double ymax = std::min(1.0, nice_ceiling(double(std::max(vmax, 1e-3f))));
   const float plot_w = kW - kLeft - kRight, plot_h = kH - kTop - kBottom;
   const auto px = [&](double theta) { return float(kLeft) + plot_w * float(theta / 90.0); };
   const auto py = [&](double v) { return float(kTop) + plot_h * float(1.0 - v / ymax); };
@@ -438,8 +438,8 @@ Status draw_transparency(Context& ctx, const TransparencyView& front, const Tran
   for (size_t k = 0; k < curves.size(); ++k) {
     const Rgb8 colour = series_colour(k);
     for (int s = 1; s <= kSteps; ++s)
-      canvas.line(px(90.0 * (s - 1) / kSteps), py(values[k][size_t(s - 1)]), px(90.0 * s / kSteps),
-                  py(values[k][size_t(s)]), colour, k < 2 ? 2.2f : 1.6f);
+      canvas.line(px(90.0 * (s - 1) / kSteps), py(double(values[k][size_t(s - 1)])), px(90.0 * s / kSteps),
+                  py(double(values[k][size_t(s)])), colour, k < 2 ? 2.2f : 1.6f);
     const int lx = kW - kRight - 130, ly = kTop + 8 + 13 * static_cast<int>(k);
     canvas.fill_rect(lx - 2, ly - 2, lx + 128, ly + 10, kBackground);
     canvas.line(float(lx), float(ly) + 3.5f, float(lx + 18), float(ly) + 3.5f, colour, 2.0f);
@@ -451,11 +451,11 @@ Status draw_transparency(Context& ctx, const TransparencyView& front, const Tran
                   "(0, 0) against the incident theta, 0° to 90°, for light from the front and the "
                   "back at phi 0° and 90°. Values are per bin, so the curves step at bin edges. "
                   "Vertical axis 0 to {}; the largest value is {}.",
-                  ctx.options.level, num(ymax), num(vmax))));
+                  ctx.options.level, num(ymax), num(double(vmax)))));
 
   // The same per incident bin on two disks.
   Canvas disks(460, 290, kBackground);
-  const double bar = nice_ceiling(std::max(vmax, 1e-3f));
+  const double bar = nice_ceiling(double(std::max(vmax, 1e-3f)));
   const TransparencyView* views[2] = {&front, &back};
   for (int s = 0; s < 2; ++s) {
     const float cx = 115.0f + 230.0f * float(s), cy = 140;
@@ -638,7 +638,7 @@ Status draw_micro_pictures(Context& ctx) {
     canvas.circle(mark.x, mark.y, 7.0f, {255, 255, 255}, 2.5f);
     canvas.circle(mark.x, mark.y, 7.0f, kIncident, 1.2f);
     canvas.text(10, 10, "F_I, NORMAL INCIDENCE", kInk, 2);
-    draw_colour_bar(canvas, 20, kSide + 60, kSide, scale, "PER UNIT IRRADIANCE");
+    draw_colour_bar(canvas, 20, kSide + 60, kSide, double(scale), "PER UNIT IRRADIANCE");
     return ctx.save(
         canvas, "interreflection_top.png", "F_i for normal incidence",
         fmt::format("F_i, the one-bounce inter-reflected radiance leaving each micro-patch per unit "
@@ -647,7 +647,7 @@ Status draw_micro_pictures(Context& ctx) {
                     "surfaces overlap the highest shows). Colour scale 0 to {} (the 99th percentile; "
                     "larger values show in the top colour), largest value {}. The ring marks the "
                     "patch of the shadow-map picture.",
-                    sbin, num(scale), num(fmax)));
+                    sbin, num(double(scale)), num(double(fmax))));
   }
 }
 

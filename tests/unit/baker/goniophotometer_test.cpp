@@ -192,7 +192,7 @@ void expect_flat_table(const std::vector<std::vector<float>>& table, const Hemis
         for (int in = 0; in < b; ++in)
           for (int out = 0; out < b; ++out)
             for (int c = 0; c < 3; ++c) {
-              const double got = table[size_t(level)][bsdf_index(cells, b, cu, cv, in, out, c)];
+              const double got = double(table[size_t(level)][bsdf_index(cells, b, cu, cv, in, out, c)]);
               const double want = double(value[c]) / kPiD;
               const double tol = kSigmas * sigma_of(in, out, c) * scale + 1e-6 * want;
               if (std::fabs(got - want) > tol && ++failures <= 5)
@@ -268,7 +268,7 @@ TEST(GonioFlatTile, LambertianIsAlbedoOverPiEverywhere) {
   for (int side = 0; side < 2; ++side) {
     expect_flat_table(
         tables->brdf[size_t(side)], bins, options.levels, albedo,
-        [&](int /*in*/, int out, int c) { return flat_entry_sigma(bins, out, albedo[c], 1, options.samples); },
+        [&](int /*in*/, int out, int c) { return flat_entry_sigma(bins, out, double(albedo[c]), 1, options.samples); },
         side == 0 ? "brdf front" : "brdf back");
     EXPECT_TRUE(all_zero(tables->btdf[size_t(side)]));
     EXPECT_TRUE(all_zero(tables->transparency[size_t(side)]));
@@ -409,7 +409,7 @@ TEST(GonioHoleSheet, LosslessSheetConservesEnergy) {
     for (int cell = 0; cell < 4; ++cell)
       for (int in = 0; in < b; ++in)
         for (int c = 0; c < 3; ++c) {
-          double total = tables->transparency[size_t(side)][1][size_t(cell) * size_t(b) + size_t(in)];
+          double total = double(tables->transparency[size_t(side)][1][size_t(cell) * size_t(b) + size_t(in)]);
           for (int out = 0; out < b; ++out) {
             const size_t e = bsdf_index(2, b, cell % 2, cell / 2, in, out, c);
             total += (double(tables->brdf[size_t(side)][1][e]) + double(tables->btdf[size_t(side)][1][e])) *
@@ -474,7 +474,7 @@ TEST(GonioLayers, TwoSheetsFollowTheAddingEquations) {
     const double absorbed_bound =
         (tables->lost_fraction[size_t(side)] + tables->truncated_fraction[size_t(side)]) * double(b);
     for (int c = 0; c < 3; ++c) {
-      const double r1 = rho1[c], t1 = tau1[c], r2 = rho2[c], t2 = tau2[c];
+      const double r1 = double(rho1[c]), t1 = double(tau1[c]), r2 = double(rho2[c]), t2 = double(tau2[c]);
       const double denominator = 1 - r1 * r2;
       const double want_r = side == 0 ? r1 + t1 * t1 * r2 / denominator : r2 + t2 * t2 * r1 / denominator;
       const double want_t = t1 * t2 / denominator;
@@ -519,7 +519,7 @@ void expect_white_furnace(const Sample& sample, int bounces) {
         transmitted +=
             double(tables->btdf[size_t(side)][0][bsdf_index(1, b, 0, 0, in, out, 0)]) * bins.proj_solid_angle(out);
       }
-      const double se = tables->albedo_se[size_t(side)][size_t(in) * 3];
+      const double se = double(tables->albedo_se[size_t(side)][size_t(in) * 3]);
       EXPECT_NEAR(albedo, 1.0, kSigmas * se + absorbed_bound + kCrack) << "side " << side << " bin " << in;
       EXPECT_LE(transmitted, kCrack);
       EXPECT_LE(tables->transparency[size_t(side)][0][size_t(in)], kCrack);
@@ -593,7 +593,7 @@ TEST(GonioPyramid, ParentIsTheMeanOfItsChildren) {
                 for (size_t du = 0; du < 2; ++du)
                   mean += double(t[size_t(level) + 1][((2 * v + dv) * 2 * cells + 2 * u + du) * per_cell + e]);
               mean /= 4;
-              const double got = t[size_t(level)][(v * cells + u) * per_cell + e];
+              const double got = double(t[size_t(level)][(v * cells + u) * per_cell + e]);
               // The mean is rounded once to float.
               ASSERT_NEAR(got, mean, 6e-8 * std::fabs(mean) + 1e-37);
               ++checked;

@@ -485,7 +485,7 @@ TEST(SampleVdb, SphereLevelSetMeshesClosedOutwardWithTheSpheresArea) {
   const fs::path dir = test_folder();
   const fs::path path = dir / "sphere.vdb";
   constexpr float kRadius = 0.3f, kVoxel = 0.01f;
-  constexpr double r = kRadius;
+  constexpr double r = double(kRadius);
   const Vec3 centre(0.5f, 0.5f, 0.25f);
   ASSERT_TRUE(write_test_level_set(path, TestGrid::kSphereLevelSet, centre, kRadius, kVoxel));
   auto mesh = load_raw_sample(path);

@@ -197,7 +197,7 @@ double reference_noise(const Traced& ref) {
   const size_t n = ref.image.pixels().size();
   for (size_t i = 0; i < n; ++i)
     for (int c = 0; c < 3; ++c) {
-      const double r = ref.image.pixels()[i][c];
+      const double r = double(ref.image.pixels()[i][c]);
       sum += double(ref.variance.pixels()[i][c]) / (r * r + kRelErrorEpsilon);
     }
   return sum / double(3 * n);
@@ -603,7 +603,7 @@ GrazingBands grazing_bands(bool virtual_ray_tracing) {
       diff2 += (m - r.band.back()) * (m - r.band.back());
     }
     r.band.push_back(m);
-    r.lambda.push_back(lambda[size_t(b) + 2]);
+    r.lambda.push_back(double(lambda[size_t(b) + 2]));
     for (int y = b; y < b + 4; ++y) {
       double my = 0;
       for (int s = 0; s < kSeeds; ++s) my += ratio[size_t(s)][size_t(y)] / kSeeds;
@@ -871,7 +871,7 @@ Edge shadow_edge(const Scene& scene, const Image& image) {
       const FloorPoint& p = fp[size_t(y) * size_t(w) + size_t(x)];
       if (!p.hit || std::fabs(p.p.z) > 0.1f) continue;
       profile[size_t(x)] += luminance(image.at(x, y));
-      xs[size_t(x)] = p.p.x;
+      xs[size_t(x)] = double(p.p.x);
       ++count[size_t(x)];
     }
   Edge e;

@@ -60,8 +60,8 @@ TEST_P(WhiteFurnace, RadianceIsEmissionOverOneMinusAlbedo) {
     int outliers = 0;
     const size_t n = r.image.pixels().size();
     for (size_t i = 0; i < n; ++i) {
-      const double v = r.image.pixels()[i][c];
-      const double var = r.variance.pixels()[i][c];
+      const double v = double(r.image.pixels()[i][c]);
+      const double var = double(r.variance.pixels()[i][c]);
       sum += v;
       var_sum += var;
       if (std::fabs(v - expected) > 6 * std::sqrt(var) + 1e-6) ++outliers;

@@ -199,7 +199,7 @@ TEST(RadiosityRobustness, TinyAndSliverPatchesStayFiniteAndBounded) {
   double max_radiance = 0, max_irradiance = 0, max_small_irradiance = 0;
   for (const RadiosityLeaf& l : sol.leaves()) {
     max_radiance = std::max({max_radiance, double(l.radiance_front.max_component()), double(l.radiance_back.max_component())});
-    const double e = std::max(l.irradiance_front.max_component(), l.irradiance_back.max_component());
+    const double e = double(std::max(l.irradiance_front.max_component(), l.irradiance_back.max_component()));
     max_irradiance = std::max(max_irradiance, e);
     if (l.root >= 7) max_small_irradiance = std::max(max_small_irradiance, e);
   }
