@@ -4,11 +4,10 @@
 // thread to another, nor the end of a parallel loop: it reported the caller's
 // data read in a task, and TBB's task-tree counters on the caller's stack reused
 // after the loop, as races. oneTBB announces those hand-offs to analysis tools
-// through Intel's ITT API, the way Intel Inspector sees them: its task pools
-// (inside libtbb) and, with TBB_USE_PROFILING_TOOLS=2 (set by the tsan preset),
-// its header templates' spawn, fold and wait call __itt_sync_releasing(p) where a
-// thread publishes work or completion and __itt_sync_acquired(p) where another
-// takes it. libtbb's ITT loader dlopen()s the collector named by
+// through Intel's ITT API, the way Intel Inspector sees them: libtbb itself and,
+// with TBB_USE_PROFILING_TOOLS=2 (set by the tsan preset), its header templates'
+// spawn, fold and wait call __itt_sync_releasing(p) where a thread publishes work
+// or completion and __itt_sync_acquired(p) where another takes it. libtbb's ITT loader dlopen()s the collector named by
 // INTEL_LIBITTNOTIFY64 and binds these by name; this library is that collector,
 // and each notification becomes __tsan_release(p) / __tsan_acquire(p). With
 // TBB_USE_ASSERT=1 the wait ends with an acquire load of its counter, which
