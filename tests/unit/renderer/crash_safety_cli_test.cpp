@@ -90,6 +90,12 @@ Child start(const fs::path& folder, const std::string& tag, const fs::path& bina
   c.err = folder / (tag + ".stderr");
   std::vector<std::string> argv{binary.string()};
   argv.insert(argv.end(), args.begin(), args.end());
+  // execv's argument array, built before the fork: the child of a threaded
+  // process should not allocate.
+  std::vector<char*> raw;
+  raw.reserve(argv.size() + 1);
+  for (std::string& a : argv) raw.push_back(a.data());
+  raw.push_back(nullptr);
   // Opened (emptied) here, before the fork: nothing of an earlier run's output
   // can be read as this one's.
   const int out = ::open(c.out.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
@@ -101,9 +107,6 @@ Child start(const fs::path& folder, const std::string& tag, const fs::path& bina
     ::dup2(err, STDERR_FILENO);
     if (!stall.empty()) ::setenv("LOOM_TEST_STALL_WRITE", stall.c_str(), 1);
     else ::unsetenv("LOOM_TEST_STALL_WRITE");
-    std::vector<char*> raw;
-    for (std::string& a : argv) raw.push_back(a.data());
-    raw.push_back(nullptr);
     ::execv(raw[0], raw.data());
     ::_exit(127);
   }
@@ -458,7 +461,8 @@ std::string many_textures_scene(const std::vector<fs::path>& packs) {
   for (int k = 0; k < count; ++k) {
     textures += fmt::format(R"({}"t{}": {{"pack": "{}"}})", k ? ", " : "", k, packs[size_t(k)].string());
     const float x0 = float(k % 20) / 20.0f, x1 = x0 + 0.05f;
-    const float z0 = float(k / 20) / 20.0f, z1 = z0 + 0.05f;
+    const int row = k / 20;  // 20 quads a row
+    const float z0 = float(row) / 20.0f, z1 = z0 + 0.05f;
     objects += fmt::format(R"(, {{"type": "quad", "texture": "t{}", "vertices": [[{},0,{}],[{},0,{}],[{},0,{}],[{},0,{}]]}})",
                            k, x0, z0, x0, z1, x1, z1, x1, z0);
   }
