@@ -1,9 +1,10 @@
 // Shared by the tests that run the programs themselves (tests/unit/*/*_cli_test.cpp):
-// where the built programs are, whole-file text I/O, and one run of a program
-// with its stdout and stderr captured.
+// where the built programs are, whole-file text I/O, a fresh folder per test, and
+// one run of a program with its stdout and stderr captured.
 #pragma once
 
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <cstdlib>
 #include <filesystem>
@@ -12,6 +13,7 @@
 #include <string>
 
 #include <fmt/format.h>
+#include <gtest/gtest.h>
 
 namespace loom::test {
 
@@ -29,6 +31,17 @@ inline std::string read_text(const std::filesystem::path& path) {
 
 inline void write_text(const std::filesystem::path& path, const std::string& text) {
   std::ofstream(path, std::ios::binary) << text;
+}
+
+// An empty folder of the running test's own, TMP/PREFIX_PID_TESTNAME (emptied
+// first if an earlier run left it).
+inline std::filesystem::path fresh_test_folder(const std::string& prefix) {
+  const std::filesystem::path folder =
+      std::filesystem::temp_directory_path() /
+      fmt::format("{}_{}_{}", prefix, ::getpid(), ::testing::UnitTest::GetInstance()->current_test_info()->name());
+  std::filesystem::remove_all(folder);
+  std::filesystem::create_directories(folder);
+  return folder;
 }
 
 struct ToolRun {

@@ -229,11 +229,7 @@ class CrashSafetyCli : public ::testing::Test {
  protected:
   void SetUp() override {
     if (!fs::exists(kRender) || !fs::exists(kBake)) GTEST_SKIP() << "loom-render or loom-bake is not built";
-    folder_ = fs::temp_directory_path() /
-              fmt::format("loom_crash_cli_{}_{}", ::getpid(),
-                          ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(folder_);
-    fs::create_directories(folder_);
+    folder_ = test::fresh_test_folder("loom_crash_cli");
     std::vector<std::string> args{kGrid.string(), "-o", pack().string()};
     for (const std::string& a : split(kTinyBake)) args.push_back(a);
     ASSERT_EQ(run_to_end(folder_, "setup_bake", kBake, args), 0) << read_text(folder_ / "setup_bake.stderr");

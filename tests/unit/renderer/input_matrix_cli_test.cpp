@@ -42,11 +42,7 @@ class InputMatrixCli : public ::testing::Test {
  protected:
   void SetUp() override {
     if (!fs::exists(kRender) || !fs::exists(kBake)) GTEST_SKIP() << "loom-render or loom-bake is not built";
-    folder_ = fs::temp_directory_path() /
-              fmt::format("loom_matrix_cli_{}_{}", ::getpid(),
-                          ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(folder_);
-    fs::create_directories(folder_);
+    folder_ = test::fresh_test_folder("loom_matrix_cli");
   }
   void TearDown() override {
     if (!folder_.empty()) fs::remove_all(folder_);

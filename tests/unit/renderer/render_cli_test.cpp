@@ -42,11 +42,7 @@ class RenderCli : public ::testing::Test {
  protected:
   void SetUp() override {
     if (!fs::exists(kRender) || !fs::exists(kBake)) GTEST_SKIP() << "loom-render or loom-bake is not built";
-    folder_ = fs::temp_directory_path() /
-              fmt::format("loom_render_cli_{}_{}", ::getpid(),
-                          ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(folder_);
-    fs::create_directories(folder_);
+    folder_ = test::fresh_test_folder("loom_render_cli");
     const fs::path sample = fs::path(LOOM_SOURCE_DIR) / "assets" / "samples" / "grid.obj";
     const ToolRun bake = run(folder_, kBake,
                              fmt::format("'{}' -o '{}' --levels 1 --bins 2 --samples 4 --bounces 2 --microfacets 8 "
