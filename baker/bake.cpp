@@ -50,7 +50,12 @@ GonioOptions gonio_options(const BakeOptions& options) {
   gonio.levels = options.levels;
   gonio.bins_per_axis = options.bins_per_axis;
   gonio.samples = options.samples;
+  gonio.walks = options.walks;
   gonio.bounces = options.bounces;
+  gonio.min_replicas = options.min_replicas;
+  gonio.max_replicas = options.max_replicas;
+  gonio.target_error = options.target_error;
+  gonio.max_seconds = options.max_seconds;
   gonio.seed = options.seed;
   return gonio;
 }
@@ -110,7 +115,7 @@ Status validate(const BakeOptions& o) {
 
 BakeMemory estimate_bake_memory(const BakeOptions& options, uint64_t micro_patches) {
   BakeMemory m;
-  m.bsdf_bytes = bsdf_memory_bytes(gonio_options(options));
+  m.bsdf_bytes = bsdf_memory_bytes(gonio_options(options), options.threads);
   m.shadow_bytes = shadow_maps_memory_bytes(shadow_options(options), micro_patches);
   m.interreflection_bytes = interreflection_memory_bytes(interreflection_options(options), micro_patches);
   if (options.checkpoint_interval_s > 0) m.checkpoint_bytes = std::max(m.bsdf_bytes, m.interreflection_bytes);
@@ -191,8 +196,6 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
 
   auto key = make_checkpoint_key(sample_path, sample, options);
   if (!key) return key.status();
-  const int cells = 1 << (options.levels - 1);
-  const int bins = options.bins_per_axis * options.bins_per_axis;
   Checkpoint restored;
   if (resumed) {
     const std::string difference = describe_key_difference(CheckpointKey{resumed->key()}, *key);
@@ -216,10 +219,10 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   // 2. BRDF / BTDF / transparency pyramids.
   phase.reset();
   GonioOptions gonio = gonio_options(options);
-  auto gonio_progress = make_progress(options, "bsdf", uint64_t(2) * cells * cells * bins);
+  auto gonio_progress = make_progress(options, "bsdf", uint64_t(options.max_replicas));
   gonio.progress = gonio_progress.get();
   GonioWork gonio_work = restored.bsdf ? std::move(*restored.bsdf) : GonioWork::empty_for(gonio);
-  const uint64_t bsdf_reused = gonio_work.done.count();
+  const uint64_t bsdf_reused = gonio_work.replicas_done;
   std::atomic<uint64_t> bsdf_finished{0};
   gonio_work.after_item = [&] {
     checkpoint.save_if_due();
@@ -228,18 +231,24 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   };
   gonio.work = &gonio_work;
   contents.bsdf = &gonio_work;
-  contents.bsdf_tables = GonioFinestTables::of(gonio_work);
   checkpoint.set_contents(contents);
   auto tables = bake_bsdf(*scene, gonio);
   gonio_progress->finish();
   if (!tables && interrupted()) return stopped(checkpoint, stats);
   if (!tables) return error("{}: {}", source, tables.message());
-  contents.bsdf_tables = GonioFinestTables::of(*tables);
-  checkpoint.set_contents(contents);
   (void)checkpoint.save_at_phase_end();  // a failed save is reported at the end (stats checkpoint/error)
   const double gonio_s = phase.seconds();
   stats.set("time/bsdf_s", gonio_s);
   stats.set("rays/bsdf", tables->rays);
+  stats.set("bsdf/replicas", tables->replicas);
+  stats.set("bsdf/points", tables->paths);
+  stats.set("bsdf/target_met", tables->target_met);
+  stats.set("bsdf/stopped_by_time", tables->stopped_by_time);
+  for (const char* table : {"brdf_front", "btdf_front", "brdf_back", "btdf_back", "transparency_front",
+                            "transparency_back"}) {
+    stats.set(fmt::format("bsdf/{}_median_rel", table), tables->error_summary[table]["median_rel"].get<double>());
+    stats.set(fmt::format("bsdf/{}_p95_rel", table), tables->error_summary[table]["p95_rel"].get<double>());
+  }
 
   // 3. Self-shadow maps.
   phase.reset();
@@ -326,6 +335,9 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
         {"levels", options.levels},
         {"bins_per_axis", options.bins_per_axis},
         {"samples", options.samples},
+        {"walks", options.walks},
+        {"replicas", tables->replicas},
+        {"target_error", options.target_error},
         {"bounces", options.bounces},
         {"interreflection_bounces", std::max(options.bounces - 1, 1)},
         {"seed", options.seed},

@@ -35,7 +35,16 @@ inline constexpr double kMaxCheckpointIntervalS = 7 * 24 * 3600;
 struct BakeOptions {
   int levels = 3;
   int bins_per_axis = 8;
-  int samples = 1024;          // goniophotometer rays per finest cell and incident bin
+  // Goniophotometer (baker/goniophotometer.h): per replica, escape rays per
+  // finest row (cell, incident bin) and walks per surface point and side;
+  // replicas until the per-entry errors meet target_error, within
+  // [min_replicas, max_replicas] and max_seconds (0: no limit).
+  int samples = 64;
+  int walks = 16;
+  int min_replicas = 8;
+  int max_replicas = 64;
+  double target_error = 0.01;
+  double max_seconds = 0;
   int bounces = 16;            // most interactions per path
   uint64_t seed = 1;
   int threads = 0;             // 0: all cores

@@ -94,6 +94,7 @@ Result<CheckpointKey> make_checkpoint_key(const std::filesystem::path& sample_pa
   f["--levels"] = o.levels;
   f["--bins"] = o.bins_per_axis;
   f["--samples"] = o.samples;
+  f["--walks"] = o.walks;
   f["--bounces"] = o.bounces;
   f["--seed"] = o.seed;
   f["--shadow-rays"] = o.shadow_rays_per_bin;
@@ -158,7 +159,7 @@ Result<Checkpoint> load_checkpoint(const CheckpointFile& file, const CheckpointP
 
 std::string encode_checkpoint(const CheckpointContents& c) {
   CheckpointBuilder file(kCheckpointVersion, c.key != nullptr ? c.key->fields : nlohmann::json::object());
-  if (c.bsdf != nullptr) save_bsdf_checkpoint(file, *c.bsdf, c.bsdf_tables);
+  if (c.bsdf != nullptr) save_bsdf_checkpoint(file, *c.bsdf);
   if (c.shadow != nullptr) save_shadow_checkpoint(file, *c.shadow, *c.shadow_words);
   if (c.interreflection != nullptr) save_interreflection_checkpoint(file, *c.interreflection);
   if (c.interreflection_work != nullptr) save_interreflection_work_checkpoint(file, *c.interreflection_work);

@@ -38,7 +38,7 @@ namespace loom::bake {
 
 // The format version of loom-bake's checkpoints: the container's layout and
 // every phase's sections. A change to any section's payload bumps it.
-inline constexpr uint32_t kCheckpointVersion = 1;
+inline constexpr uint32_t kCheckpointVersion = 2;  // 2: the goniophotometer saves replicas
 
 // PACK + ".checkpoint", beside the pack.
 std::filesystem::path checkpoint_path(const std::filesystem::path& pack_path);
@@ -85,7 +85,6 @@ Result<Checkpoint> load_checkpoint(const CheckpointFile& file, const CheckpointP
 struct CheckpointContents {
   const CheckpointKey* key = nullptr;
   const GonioWork* bsdf = nullptr;
-  GonioFinestTables bsdf_tables;  // the work's while the phase runs, the tables' once it is over
   const ShadowWork* shadow = nullptr;
   const std::vector<uint64_t>* shadow_words = nullptr;  // the work's, then the maps'
   const Interreflection* interreflection = nullptr;

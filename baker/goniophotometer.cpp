@@ -2,33 +2,53 @@
 //
 // Steps, as in bake_bsdf below:
 //   1. Check the options and the sample's materials.
-//   2. For every work item (incident side, finest cell, incident bin), trace K
-//      paths through the periodic tiling and tally their exits: the item owns
-//      its slice of the finest tables, so items run in any order on any thread
-//      with their own random stream, and the result does not depend on either.
-//   3. Build the pyramid: a parent is the mean of its four children.
-//   4. Summarize the standard errors and the absorbed (lost, truncated) energy.
+//   2. Replicas, one after the other, each on all threads: surface points
+//      (trace_point) and transparency rows (trace_transparency), summed in
+//      fixed point; then the replica is folded into the work's sums; more
+//      replicas until the per-entry errors meet the target.
+//   3. The finest tables are the replicas' mean; a parent the mean of its four children.
+//   4. Summarize the per-entry errors and the absorbed (lost, truncated) energy.
 //
-// Estimator. A ray of item (side, cell, i) has its entry point p uniform in
-// the cell and its direction w inside bin i with density proportional to
-// |cos theta| (sample_bin_cosine below): constant radiance over the bin
-// delivers power in proportion to |cos theta| per unit solid angle, so every
-// ray carries the same share of the incident energy, 1/K. A path's
-// throughput is multiplied at each interaction by rho / p_reflect or
-// tau / (1 - p_reflect), with p_reflect = mean(rho) / (mean(rho) + mean(tau)),
-// and by 1 / q at each Russian roulette survival (q = min(1, max channel),
-// from the fourth interaction on). So, with x the ray's throughput in its exit
-// bin o (0 elsewhere),
-//   brdf(i,o) = sum x / (K * projsolid(o)),   transparency(i) = #untouched / K,
-// unbiased up to the energy of lost and truncated paths (reported); the
-// transparency is a fraction of energy like the rest, and for a lossless
-// sample sum_o (brdf + btdf)(i,o) projsolid(o) + transparency(i) = 1 exactly
-// in expectation; for a flat tile (one reflection) the directional albedo is
-// exactly the albedo, item by item.
+// Estimator. Light of constant radiance L from bin i onto the cell's part of
+// z = 0 brings the energy L A_cell projsolid(i). A micro-surface point x (unit
+// normal n, reflectance rho, transmittance tau) receives from direction w in
+// bin i, when w is unoccluded (the ray from x toward w escapes the tiling),
+// L |n.w| dw per unit area, on the side sigma that faces w, and the light
+// counts for the cell where the line through x along w crosses z = 0. Being
+// Lambertian, x sends what it receives on side sigma out again as a cosine
+// distribution, rho of it from sigma and tau from the other side, whatever
+// the direction it came from; of a unit cosine emission from one side, the
+// part leaving the slab into exit bin o is
+//   D(o) = 1/pi integral over bin o of V(w) max(0, n_side.w) dw   (directly)
+//        + M(o)                                                  (after more bounces)
+// So, with A the sample's area and x uniform over it,
+//   brdf(c,i,o) = A / A_cell E_x[ integral over bin i, crossing c, of V |n.w| dw
+//                 * (rho (D_sigma(o) + M_sigma(o)) + tau (D_other(o) + M_other(o))) ] / (projsolid(i) projsolid(o))
+// (btdf the same for o on the other side). Each point traces two rays with
+// directions uniform in every sphere bin: an escaping ray is an entry of
+// weight |n.w| solid_angle / projsolid(i) for its bin and cell and, the same
+// ray, a sample of D for its bin as an exit; walks from the point (cosine,
+// then Lambertian bounces with Russian roulette as before) whose first segment
+// does not escape give M. The pair i = o pairs each ray with the bin's other
+// ray, so no ray is both the light and the exit: the estimator is unbiased
+// (up to the energy of lost and truncated walks, reported). Points are
+// stratified along the cumulative area. For a flat tile every ray escapes and
+// |n.w| = w.z, so the entries are exact up to how the points fall in the cells.
+//
+// Honest errors. A replica is an independent estimate (its own random streams
+// for every point and row); the tables are the mean of G replicas and each
+// entry's standard error is the replicas' standard deviation / sqrt(G): what
+// two bakes with different seeds differ by, with no assumption on the
+// stratification or on how entries correlate.
+//
+// Determinism. Within a replica every thread adds into its own fixed-point
+// accumulator; integer sums do not depend on the order, so neither the thread
+// count nor the schedule changes a replica. Replicas are folded in order.
 
 #include "baker/goniophotometer.h"
 
 #include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
 #include <xmmintrin.h>
 
@@ -38,6 +58,7 @@
 #include <cstring>
 #include <numeric>
 #include <string_view>
+#include <thread>
 #include <type_traits>
 
 #include "baker/option_range.h"
@@ -59,6 +80,7 @@ struct Scatter {
   float p_reflect = 0;     // probability of reflecting rather than transmitting
   Rgb reflect_factor;      // rho / p_reflect
   Rgb transmit_factor;     // tau / (1 - p_reflect)
+  Rgb rho, tau;            // the material's reflectance and transmittance
   bool black = true;       // rho = tau = 0: the path ends here
 };
 
@@ -105,6 +127,8 @@ Result<std::vector<Scatter>> scatter_per_triangle(const Mesh& mesh) {
                      m, material.name, rho[c], tau[c], c);
     }
     Scatter& s = per_material[m];
+    s.rho = rho;
+    s.tau = tau;
     const float total = rho.mean() + tau.mean();
     s.black = !(total > 0);
     if (s.black) continue;
@@ -123,54 +147,62 @@ Result<std::vector<Scatter>> scatter_per_triangle(const Mesh& mesh) {
   return result;
 }
 
-// Standard-error statistics of one table, merged in a fixed order.
-struct ErrorStats {
-  double sum_abs = 0, max_abs = 0, sum_rel = 0;
-  uint64_t count = 0, count_rel = 0;
 
-  void add(double value, double se) {
+// Stop checks: every this many surface points or transparency rows.
+constexpr int kPointsPerInterruptPoll = 16;
+
+// Replica accumulators are fixed point, 2^-40 per unit: integer sums do not
+// depend on the order in which threads add, so a replica is the same on any
+// thread count. Every contribution is >= 0 and far below 2^23.
+constexpr double kFixedScale = 0x1p40;
+constexpr double kInvFixedScale = 0x1p-40;
+inline int64_t to_fixed(double v) { return static_cast<int64_t>(v * kFixedScale + 0.5); }
+
+double wrap01(double v) { return v - std::floor(v); }
+
+// What one replica adds beyond its tables, kGonioTallyWords words.
+struct ReplicaTally {
+  uint64_t queries = 0, points = 0, lost = 0, truncated = 0;
+  // Per incident side: energy of lost / truncated walks, over the incident energy of all rows.
+  std::array<double, 2> lost_energy{}, truncated_energy{};
+};
+static_assert(std::is_trivially_copyable_v<ReplicaTally> && sizeof(ReplicaTally) == kGonioTallyWords * sizeof(uint64_t));
+
+// Per-entry error statistics of one table: relative standard errors of the
+// entries that are at least a tenth of their row's mean, and the absolute ones.
+struct TableErrors {
+  std::vector<double> rel;
+  double sum_abs = 0, max_abs = 0;
+  uint64_t count = 0;
+
+  void add_abs(double se) {
     sum_abs += se;
     max_abs = std::max(max_abs, se);
     ++count;
-    if (value > 0) {
-      sum_rel += se / value;
-      ++count_rel;
-    }
   }
-  void merge(const ErrorStats& o) {
-    sum_abs += o.sum_abs;
-    max_abs = std::max(max_abs, o.max_abs);
-    sum_rel += o.sum_rel;
-    count += o.count;
-    count_rel += o.count_rel;
+  // q in [0, 1]; 0 without entries. Reorders rel.
+  double quantile(double q) {
+    if (rel.empty()) return 0;
+    const size_t k = std::min(rel.size() - 1, static_cast<size_t>(q * double(rel.size() - 1) + 0.5));
+    std::nth_element(rel.begin(), rel.begin() + std::ptrdiff_t(k), rel.end());
+    return rel[k];
   }
-  nlohmann::json json() const {
-    return {{"mean_abs", count ? sum_abs / double(count) : 0.0},
-            {"max_abs", max_abs},
-            {"mean_rel", count_rel ? sum_rel / double(count_rel) : 0.0}};
+  nlohmann::json json() {
+    const double median = quantile(0.5), p95 = quantile(0.95);
+    return {{"median_rel", median},
+            {"p95_rel", p95},
+            {"entries", rel.size()},
+            {"mean_abs", count ? sum_abs / double(count) : 0.0},
+            {"max_abs", max_abs}};
   }
 };
 
-// What one work item contributes beyond its table slices.
-struct ItemTally {
-  ErrorStats brdf, btdf, transparency, albedo, transmitted_albedo;
-  uint64_t segments = 0, lost = 0, truncated = 0;
-  double lost_energy = 0, truncated_energy = 0;  // channel means, in units of one ray's incident energy
-};
-// GonioWork stores an ItemTally as kGonioTallyWords words, bit for bit.
-static_assert(std::is_trivially_copyable_v<ItemTally> && sizeof(ItemTally) == kGonioTallyWords * sizeof(uint64_t));
-
-// Stop checks per item: every this many rays (a few microseconds of work each).
-constexpr int kRaysPerInterruptPoll = 64;
-
-// Standard error of the mean of K i.i.d. per-ray values with sum s1 and sum of squares s2.
-double standard_error(double s1, double s2, int k) {
-  if (k < 2) return 0;
-  const double kd = k;
-  return std::sqrt(std::max(0.0, s2 - s1 * s1 / kd) / (kd * (kd - 1)));
+// Standard error of the mean of g replica estimates with sum s1 and sum of squares s2.
+double replica_se(double s1, double s2, int g) {
+  if (g < 2) return 0;
+  const double gd = g;
+  return std::sqrt(std::max(0.0, s2 - s1 * s1 / gd) / (gd * (gd - 1)));
 }
-
-double wrap01(double v) { return v - std::floor(v); }
 
 // --- Cosine-weighted directions inside a bin --------------------------------
 //
@@ -250,83 +282,325 @@ Vec3 sample_bin_cosine(const HemisphereBins& bins, int bin, Side side, double u1
 
 namespace {
 
+// One replica's accumulators, per worker thread (summed, in integers, at its end).
+struct Accumulator {
+  std::vector<int64_t> table;         // GonioWork::sum's layout, fixed point
+  std::array<int64_t, 4> absorbed{};  // [incident side][lost, truncated], fixed point
+  uint64_t queries = 0, lost = 0, truncated = 0;
+};
+
+// Random streams: surface point k of replica g, and transparency row r of replica g.
+uint64_t point_stream(uint32_t replica, uint64_t k) { return (uint64_t(replica) << 44) + k; }
+uint64_t row_stream(uint32_t replica, size_t row) { return (uint64_t(1) << 63) + (uint64_t(replica) << 32) + row; }
+
 class Goniophotometer {
  public:
-  Goniophotometer(const PeriodicScene& scene, const GonioOptions& options, std::vector<Scatter> scatter,
-                  BsdfTables& tables, GonioWork& work)
+  Goniophotometer(const PeriodicScene& scene, const GonioOptions& options, std::vector<Scatter> scatter)
       : scene_(scene),
         options_(options),
         scatter_(std::move(scatter)),
         bins_(options.bins_per_axis),
-        tables_(tables),
-        work_(work),
-        cells_(1 << (options.levels - 1)),
-        bin_count_(bins_.count()) {}
+        axis_cells_(1 << (options.levels - 1)),
+        cells_(axis_cells_ * axis_cells_),
+        bin_count_(bins_.count()),
+        sphere_bins_(2 * bin_count_) {
+    const Mesh& mesh = scene.sample().mesh;
+    const size_t triangles = mesh.triangle_count();
+    area_cdf_.resize(triangles);
+    normals_.resize(triangles);
+    double area = 0;
+    for (size_t t = 0; t < triangles; ++t) {
+      const Vec3 a = mesh.positions[mesh.indices[3 * t]], b = mesh.positions[mesh.indices[3 * t + 1]],
+                 c = mesh.positions[mesh.indices[3 * t + 2]];
+      const Vec3 n = cross(b - a, c - a);
+      const float twice = length(n);
+      // Degenerate and black triangles get no points: they scatter nothing.
+      const bool usable = twice > 0 && std::isfinite(twice) && !scatter_[t].black;
+      area += usable ? 0.5 * double(twice) : 0.0;
+      area_cdf_[t] = area;
+      normals_[t] = usable ? n / twice : Vec3(0, 0, 1);
+    }
+    area_ = area;
+    points_ = std::max<uint64_t>(1, uint64_t(options.samples) * uint64_t(cells_) / uint64_t(kGonioRaysPerBin));
+    proj_.resize(size_t(sphere_bins_));
+    for (int b = 0; b < sphere_bins_; ++b) proj_[size_t(b)] = bins_.proj_solid_angle(b % bin_count_);
+    solid_angle_ = bins_.solid_angle();
+  }
 
-  int cells() const { return cells_; }
-  int bin_count() const { return bin_count_; }
+  int sphere_bins() const { return sphere_bins_; }
+  uint64_t points() const { return points_; }
+  size_t table_size() const { return size_t(cells_) * size_t(sphere_bins_) * size_t(sphere_bins_) * 3; }
+  size_t rows() const { return size_t(cells_) * size_t(sphere_bins_); }
 
-  // Step 2 for work item (side, cell, incident bin); false when a stop was
-  // requested before it finished (it then wrote nothing).
-  bool run_item(uint64_t item, ItemTally& tally) const;
+  // Surface point k of replica g, into `acc`.
+  void trace_point(uint32_t replica, uint64_t k, Accumulator& acc) const;
+  // Row (cell, incident sphere bin) of replica g: the fraction of its straight
+  // rays that cross the slab touching nothing.
+  double trace_transparency(uint32_t replica, size_t row, Accumulator& acc) const;
 
  private:
+  // The cell where the line through x along toward_light crosses z = 0 (x and
+  // y in double, so that a grazing line's long run keeps its precision).
+  int cell_of(Vec3 x, Vec3 toward_light) const {
+    const double t = -double(x.z) / double(toward_light.z);
+    const double px = wrap01(double(x.x) + double(toward_light.x) * t);
+    const double py = wrap01(double(x.y) + double(toward_light.y) * t);
+    const int u = std::min(axis_cells_ - 1, static_cast<int>(px * axis_cells_));
+    const int v = std::min(axis_cells_ - 1, static_cast<int>(py * axis_cells_));
+    return v * axis_cells_ + u;
+  }
+  // Goes on with a walk whose ray `dir` has just made `hit` (a triangle) after
+  // `interactions` interactions; adds the throughput it leaves the slab with to
+  // m[sphere bin * 3 + channel] and the energy it loses to the two sums.
+  void walk(Vec3 dir, PeriodicHit hit, int interactions, Rgb throughput, Rng& rng, float* m, Accumulator& acc,
+            double& lost_energy, double& truncated_energy) const;
+
   const PeriodicScene& scene_;
   const GonioOptions& options_;
   std::vector<Scatter> scatter_;
   HemisphereBins bins_;
-  BsdfTables& tables_;
-  GonioWork& work_;
-  int cells_;
-  int bin_count_;
+  int axis_cells_, cells_, bin_count_, sphere_bins_;
+  std::vector<double> area_cdf_;  // cumulative area of the usable triangles
+  std::vector<Vec3> normals_;     // unit geometric normals
+  std::vector<double> proj_;      // projected solid angle of each sphere bin
+  double area_ = 0;
+  double solid_angle_ = 0;  // of every bin
+  uint64_t points_ = 0;     // per replica
 };
 
-bool Goniophotometer::run_item(uint64_t item, ItemTally& result) const {
-  ItemTally tally;  // local: neighbouring items' tallies share cache lines
-  const int bins = bin_count_;
-  const int in_bin = static_cast<int>(item % uint64_t(bins));
-  const int cell = static_cast<int>((item / uint64_t(bins)) % uint64_t(cells_ * cells_));
-  const int side_index = static_cast<int>(item / (uint64_t(bins) * uint64_t(cells_ * cells_)));
-  const Side side = side_index == 0 ? Side::kFront : Side::kBack;
-  const int cell_u = cell % cells_, cell_v = cell / cells_;
-  const int k_rays = options_.samples;
-  Rng rng(options_.seed, item);
+void Goniophotometer::walk(Vec3 dir, PeriodicHit hit, int interactions, Rgb throughput, Rng& rng, float* m,
+                           Accumulator& acc, double& lost_energy, double& truncated_energy) const {
+  const float epsilon = scene_.epsilon();
+  for (;;) {
+    if (interactions == options_.bounces) {
+      ++acc.truncated;
+      truncated_energy += double(throughput.mean());
+      return;
+    }
+    ++interactions;
+    const Scatter& s = scatter_[hit.triangle];
+    if (s.black) return;
+    if (!(std::fabs(length(hit.normal) - 1.0f) < 1e-3f)) {
+      ++acc.lost;  // a degenerate triangle has no side to leave on: absorbed
+      lost_energy += double(throughput.mean());
+      return;
+    }
+    const Vec3 facing = dot(hit.normal, dir) < 0 ? hit.normal : -hit.normal;  // toward where the ray came from
+    Vec3 leave_normal;
+    if (rng.uniform() < s.p_reflect) {
+      throughput *= s.reflect_factor;
+      leave_normal = facing;
+    } else {
+      throughput *= s.transmit_factor;
+      leave_normal = -facing;
+    }
+    const float u1 = rng.uniform(), u2 = rng.uniform();
+    dir = normalize(Frame::from_normal(leave_normal).to_world(sample_cosine_hemisphere(u1, u2)));
+    if (interactions >= kRouletteAfter) {
+      const float q = std::min(1.0f, throughput.max_component());
+      if (!(q > 0)) return;
+      if (q < 1) {
+        if (rng.uniform() >= q) return;
+        throughput *= 1.0f / q;
+      }
+    }
+    hit = scene_.trace(hit.point + leave_normal * epsilon, dir);
+    acc.queries += hit.queries;
+    if (hit.end == TraceEnd::kExitFront || hit.end == TraceEnd::kExitBack) {
+      const size_t o = size_t(bins_.sphere_bin_of(dir));
+      for (size_t c = 0; c < 3; ++c) m[o * 3 + c] += throughput[int(c)];
+      return;
+    }
+    if (hit.end == TraceEnd::kLost) {
+      ++acc.lost;
+      lost_energy += double(throughput.mean());
+      return;
+    }
+  }
+}
 
+void Goniophotometer::trace_point(uint32_t replica, uint64_t k, Accumulator& acc) const {
+  if (!(area_ > 0)) return;
+  Rng rng(options_.seed, point_stream(replica, k));
+  // The point: stratified along the cumulative area (systematic sampling), so
+  // every triangle gets its share; inside the triangle uniform, the stratum's
+  // offset as one of its two coordinates.
+  const double target = (double(k) + rng.uniform_double()) / double(points_) * area_;
+  const size_t t = std::min(size_t(std::upper_bound(area_cdf_.begin(), area_cdf_.end(), target) - area_cdf_.begin()),
+                            area_cdf_.size() - 1);
+  const double before = t == 0 ? 0.0 : area_cdf_[t - 1];
+  const double r1 = std::clamp((target - before) / std::max(area_cdf_[t] - before, 1e-300), 0.0, 1.0);
+  const double r2 = rng.uniform_double();
+  const Mesh& mesh = scene_.sample().mesh;
+  const Vec3 a = mesh.positions[mesh.indices[3 * t]], b = mesh.positions[mesh.indices[3 * t + 1]],
+             c = mesh.positions[mesh.indices[3 * t + 2]];
+  const double sq = std::sqrt(r1);
+  const float w_a = float(1 - sq), w_b = float(r2 * sq);
+  const Vec3 x = a * w_a + b * w_b + c * (1.0f - w_a - w_b);
+  const Vec3 n = normals_[t];
+  const Scatter& s = scatter_[t];
+  const float epsilon = scene_.epsilon();
+  const int sb = sphere_bins_;
+
+  // 1. Escape rays, kGonioRaysPerBin per sphere bin, uniform and independent
+  // inside it. A ray toward w that escapes: light from w reaches the point's
+  // side sigma (1 where n.w < 0) and, reciprocally, light that side scatters
+  // leaves along w. own = |n.w| * solid angle / projsolid(bin) is the ray's
+  // weight in both (bounded: a density proportional to |w.z| would make it
+  // |n.w| / |w.z|, of infinite variance at the horizon).
+  constexpr int R = kGonioRaysPerBin;
+  std::vector<float> dsum(size_t(2 * sb), 0.0f);  // [sigma][sphere bin]: sum of own over escaping rays
+  struct Entry {
+    int cell, bin, sigma;
+    double w, w_own;  // sum of the rays' entry weights, and of weight * own
+  };
+  std::vector<Entry> entries;
+  entries.reserve(size_t(sb) * R);
+  // Entry weight per unit own: the point's area share over the cell's area and R.
+  const double w_unit = area_ / double(points_) * double(cells_) / double(R);
+  for (int bin = 0; bin < sb; ++bin) {
+    const Side h = bin < bin_count_ ? Side::kFront : Side::kBack;
+    for (int r = 0; r < R; ++r) {
+      // Uniform inside the bin (kept off its edges, where the outermost bins reach the horizon).
+      const float u1 = std::clamp(rng.uniform(), 0x1p-25f, 1.0f - 0x1p-24f);
+      const float u2 = std::clamp(rng.uniform(), 0x1p-25f, 1.0f - 0x1p-24f);
+      const Vec3 w = bins_.direction(bin % bin_count_, h, u1, u2);
+      const float cos_n = dot(n, w);
+      const PeriodicHit hit = scene_.trace(x + n * (cos_n >= 0 ? epsilon : -epsilon), w);
+      acc.queries += hit.queries;
+      if (hit.end == TraceEnd::kLost) ++acc.lost;
+      if (hit.end != TraceEnd::kExitFront && hit.end != TraceEnd::kExitBack) continue;
+      const int sigma = cos_n >= 0 ? 0 : 1;
+      const double own = double(std::fabs(cos_n)) * solid_angle_ / proj_[size_t(bin)];
+      dsum[size_t(sigma * sb + bin)] += float(own);
+      const int cell = cell_of(x, w);
+      if (!entries.empty() && entries.back().cell == cell && entries.back().bin == bin &&
+          entries.back().sigma == sigma) {
+        entries.back().w += w_unit * own;
+        entries.back().w_own += w_unit * own * own;
+      } else {
+        entries.push_back({cell, bin, sigma, w_unit * own, w_unit * own * own});
+      }
+    }
+  }
+  if (entries.empty()) return;  // no light reaches the point
+
+  // 2. Walks for the multiply scattered rest: the light side sigma scatters
+  // leaves it (or, transmitted, the other side) with a cosine distribution;
+  // a first segment that escapes is single scattering, already counted in dsum.
+  std::array<bool, 2> lit{}, needed{};
+  for (const Entry& e : entries) lit[size_t(e.sigma)] = true;
+  const bool transmits = s.p_reflect < 1;
+  const bool reflects = s.p_reflect > 0;
+  for (size_t sigma = 0; sigma < 2; ++sigma)
+    needed[sigma] = (lit[sigma] && reflects) || (lit[1 - sigma] && transmits);
+  std::vector<float> m(size_t(2 * sb * 3), 0.0f);  // [sigma][sphere bin][channel]
+  std::array<double, 2> lost_e{}, truncated_e{};   // per sigma, per unit emission
+  const int q_walks = options_.walks;
+  const int strata = static_cast<int>(std::sqrt(double(q_walks)));
+  const float inv_q = 1.0f / float(q_walks);
+  for (size_t sigma = 0; sigma < 2; ++sigma) {
+    if (!needed[sigma]) continue;
+    const Vec3 ns = sigma == 0 ? n : -n;
+    const Frame frame = Frame::from_normal(ns);
+    float* ms = m.data() + sigma * size_t(sb) * 3;
+    for (int q = 0; q < q_walks; ++q) {
+      float u1 = rng.uniform(), u2 = rng.uniform();
+      if (q < strata * strata) {
+        u1 = (float(q % strata) + u1) / float(strata);
+        u2 = (float(q / strata) + u2) / float(strata);
+        u1 = std::min(u1, 0x1.fffffep-1f);
+        u2 = std::min(u2, 0x1.fffffep-1f);
+      }
+      const Vec3 dir = normalize(frame.to_world(sample_cosine_hemisphere(u1, u2)));
+      const PeriodicHit hit = scene_.trace(x + ns * epsilon, dir);
+      acc.queries += hit.queries;
+      if (hit.end == TraceEnd::kExitFront || hit.end == TraceEnd::kExitBack) continue;
+      if (hit.end == TraceEnd::kLost) {
+        ++acc.lost;
+        lost_e[sigma] += double(inv_q);
+        continue;
+      }
+      walk(dir, hit, 1, Rgb(inv_q), rng, ms, acc, lost_e[sigma], truncated_e[sigma]);
+    }
+  }
+
+  // 3. The point's response per light side: energy leaving into each exit
+  // sphere bin per unit energy landing, over the bin's projected solid angle.
+  const Rgb rho = s.rho, tau = s.tau;
+  std::vector<float> response(size_t(2 * sb * 3), 0.0f);  // [sigma][exit sphere bin][channel]
+  const double inv_pi_r = double(kInvPi) / double(R);
+  for (size_t sigma = 0; sigma < 2; ++sigma) {
+    if (!lit[sigma]) continue;
+    const size_t other = 1 - sigma;
+    for (int o = 0; o < sb; ++o) {
+      const double d_same = double(dsum[sigma * size_t(sb) + size_t(o)]) * proj_[size_t(o)] * inv_pi_r;
+      const double d_other = double(dsum[other * size_t(sb) + size_t(o)]) * proj_[size_t(o)] * inv_pi_r;
+      for (size_t ch = 0; ch < 3; ++ch) {
+        const double v = double(rho[int(ch)]) * (d_same + double(m[(sigma * size_t(sb) + size_t(o)) * 3 + ch])) +
+                         double(tau[int(ch)]) * (d_other + double(m[(other * size_t(sb) + size_t(o)) * 3 + ch]));
+        response[(sigma * size_t(sb) + size_t(o)) * 3 + ch] = float(v / proj_[size_t(o)]);
+      }
+    }
+  }
+
+  // 4. Every entry times the response, into the replica's table. The pair
+  // (light from bin i, leaving into bin i) pairs each ray with the other rays
+  // of bin i (so no ray is its own light and exit: unbiased).
+  const double loo = double(kInvPi) / double(R - 1);
+  for (const Entry& e : entries) {
+    const size_t sigma = size_t(e.sigma), other = 1 - sigma;
+    const float* resp = response.data() + sigma * size_t(sb) * 3;
+    int64_t* row = acc.table.data() + (size_t(e.cell) * size_t(sb) + size_t(e.bin)) * size_t(sb) * 3;
+    for (size_t j = 0; j < size_t(sb) * 3; ++j) row[j] += to_fixed(e.w * double(resp[j]));
+    // The diagonal, replaced.
+    const size_t i = size_t(e.bin);
+    const double d_same_loo = (e.w * double(dsum[sigma * size_t(sb) + i]) - e.w_own) * proj_[i] * loo;
+    const double d_other = e.w * double(dsum[other * size_t(sb) + i]) * proj_[i] * inv_pi_r;
+    for (size_t ch = 0; ch < 3; ++ch) {
+      row[i * 3 + ch] -= to_fixed(e.w * double(resp[i * 3 + ch]));
+      const double v = double(rho[int(ch)]) * (d_same_loo + e.w * double(m[(sigma * size_t(sb) + i) * 3 + ch])) +
+                       double(tau[int(ch)]) * (d_other + e.w * double(m[(other * size_t(sb) + i) * 3 + ch]));
+      row[i * 3 + ch] += to_fixed(std::max(0.0, v) / proj_[i]);
+    }
+    // Absorbed energy: the entry's share times what the point's walks lost.
+    const size_t light_side = e.bin < bin_count_ ? 0 : 1;
+    const double lost = double(rho.mean()) * lost_e[sigma] + double(tau.mean()) * lost_e[other];
+    const double truncated = double(rho.mean()) * truncated_e[sigma] + double(tau.mean()) * truncated_e[other];
+    acc.absorbed[light_side * 2] += to_fixed(e.w * lost);
+    acc.absorbed[light_side * 2 + 1] += to_fixed(e.w * truncated);
+  }
+}
+
+double Goniophotometer::trace_transparency(uint32_t replica, size_t row, Accumulator& acc) const {
+  const int cell = static_cast<int>(row / size_t(sphere_bins_));
+  const int sphere_bin = static_cast<int>(row % size_t(sphere_bins_));
+  const Side side = sphere_bin < bin_count_ ? Side::kFront : Side::kBack;
+  const int in_bin = sphere_bin % bin_count_;
+  const int cell_u = cell % axis_cells_, cell_v = cell / axis_cells_;
+  const int k_rays = options_.samples;
+  Rng rng(options_.seed, row_stream(replica, row));
   // Stratification: the first m*m rays take one stratum each of the cell (in
   // order) and of the bin's square (in a random order, so the two are
-  // uncorrelated); any rays beyond m*m are uniform. Every ray is uniform in
-  // both on its own, so the estimator stays unbiased.
+  // uncorrelated); any rays beyond m*m are uniform.
   const int m = static_cast<int>(std::sqrt(double(k_rays)));
   const int strata = m * m;
   std::vector<uint32_t> direction_stratum(static_cast<size_t>(strata));
   std::iota(direction_stratum.begin(), direction_stratum.end(), 0u);
   for (int k = strata - 1; k > 0; --k)
     std::swap(direction_stratum[size_t(k)], direction_stratum[rng.uniform_below(uint32_t(k) + 1)]);
-
-  // Per exit bin and channel: sum and sum of squares of the per-ray contributions.
-  const size_t table_size = size_t(bins) * 3;
-  std::vector<double> brdf_s1(table_size, 0.0), brdf_s2(table_size, 0.0);
-  std::vector<double> btdf_s1(table_size, 0.0), btdf_s2(table_size, 0.0);
-  uint64_t untouched = 0;  // rays crossing the slab touching nothing
-
   const float epsilon = scene_.epsilon();
-  // Rays start just outside the slab on the incident side.
   const float z_start = side == Side::kFront ? scene_.z_max() + epsilon : scene_.z_min() - epsilon;
-  const double inv_cells = 1.0 / cells_;
-  const TraceEnd incident_exit = side == Side::kFront ? TraceEnd::kExitFront : TraceEnd::kExitBack;
-  const std::vector<Scatter>& scatter = scatter_;
-
+  const double inv_cells = 1.0 / axis_cells_;
+  uint64_t untouched = 0;
   for (int k = 0; k < k_rays; ++k) {
-    if (k % kRaysPerInterruptPoll == kRaysPerInterruptPoll - 1 && interrupted()) return false;
     double su, sv, du, dv;
     if (k < strata) {
       const int ds = static_cast<int>(direction_stratum[size_t(k)]);
-      // Stratum (column, row) of the position and of the direction in the m x m grids.
-      const int k_col = k % m, k_row = k / m, ds_col = ds % m, ds_row = ds / m;
-      su = (k_col + rng.uniform_double()) / m;
-      sv = (k_row + rng.uniform_double()) / m;
-      du = (ds_col + rng.uniform_double()) / m;
-      dv = (ds_row + rng.uniform_double()) / m;
+      su = (k % m + rng.uniform_double()) / m;
+      sv = (k / m + rng.uniform_double()) / m;
+      du = (ds % m + rng.uniform_double()) / m;
+      dv = (ds / m + rng.uniform_double()) / m;
     } else {
       su = rng.uniform_double();
       sv = rng.uniform_double();
@@ -336,132 +610,15 @@ bool Goniophotometer::run_item(uint64_t item, ItemTally& result) const {
     const double px = (cell_u + su) * inv_cells, py = (cell_v + sv) * inv_cells;
     const Vec3 toward_light = sample_bin_cosine(bins_, in_bin, side, du, dv);
     LOOM_CHECK(toward_light.z != 0.0f);
-
-    // The line through (px, py, 0) along toward_light, at height z_start; x, y
-    // wrapped in double so that a grazing ray's long run-up keeps its precision.
     const double run = double(z_start) / double(toward_light.z);
-    Vec3 origin(static_cast<float>(wrap01(px + double(toward_light.x) * run)),
-                static_cast<float>(wrap01(py + double(toward_light.y) * run)), z_start);
-    Vec3 dir = -toward_light;
-    Rgb throughput(1.0f);
-    int interactions = 0;
-
-    for (;;) {
-      const PeriodicHit hit = scene_.trace(origin, dir);
-      tally.segments += hit.queries;
-      if (hit.end == TraceEnd::kExitFront || hit.end == TraceEnd::kExitBack) {
-        const bool incident_side = hit.end == incident_exit;
-        if (interactions == 0) {
-          // A straight ray's z is monotonic: it cannot come back out where it entered.
-          LOOM_CHECK(!incident_side);
-          ++untouched;
-          break;
-        }
-        const size_t o = size_t(bins_.bin_of(dir));
-        std::vector<double>& s1 = incident_side ? brdf_s1 : btdf_s1;
-        std::vector<double>& s2 = incident_side ? brdf_s2 : btdf_s2;
-        for (int c = 0; c < 3; ++c) {
-          const double x = double(throughput[c]);
-          s1[o * 3 + size_t(c)] += x;
-          s2[o * 3 + size_t(c)] += x * x;
-        }
-        break;
-      }
-      if (hit.end == TraceEnd::kLost) {
-        ++tally.lost;
-        tally.lost_energy += double(throughput.mean());
-        break;
-      }
-      if (interactions == options_.bounces) {
-        ++tally.truncated;
-        tally.truncated_energy += double(throughput.mean());
-        break;
-      }
-      ++interactions;
-      const Scatter& s = scatter[hit.triangle];
-      if (s.black) break;
-      if (!(std::fabs(length(hit.normal) - 1.0f) < 1e-3f)) {
-        // A degenerate triangle has no side to leave on: count the path as lost.
-        ++tally.lost;
-        tally.lost_energy += double(throughput.mean());
-        break;
-      }
-      // The normal on the side the ray arrived from.
-      const Vec3 facing = dot(hit.normal, dir) < 0 ? hit.normal : -hit.normal;
-      Vec3 leave_normal;
-      if (rng.uniform() < s.p_reflect) {
-        throughput *= s.reflect_factor;
-        leave_normal = facing;
-      } else {
-        throughput *= s.transmit_factor;
-        leave_normal = -facing;
-      }
-      const float u1 = rng.uniform(), u2 = rng.uniform();
-      dir = normalize(Frame::from_normal(leave_normal).to_world(sample_cosine_hemisphere(u1, u2)));
-      origin = hit.point + leave_normal * epsilon;
-      if (interactions >= kRouletteAfter) {
-        const float q = std::min(1.0f, throughput.max_component());
-        if (!(q > 0)) break;
-        if (q < 1) {
-          if (rng.uniform() >= q) break;
-          throughput *= 1.0f / q;
-        }
-      }
-    }
+    const Vec3 origin(static_cast<float>(wrap01(px + double(toward_light.x) * run)),
+                      static_cast<float>(wrap01(py + double(toward_light.y) * run)), z_start);
+    const PeriodicHit hit = scene_.trace(origin, -toward_light);
+    acc.queries += hit.queries;
+    if (hit.end == TraceEnd::kExitFront || hit.end == TraceEnd::kExitBack) ++untouched;
+    if (hit.end == TraceEnd::kLost) ++acc.lost;
   }
-
-  // Write this item's slices of the finest tables, and its standard errors.
-  const size_t s = size_t(side_index);
-  const double kd = k_rays;
-  const size_t pair0 = (size_t(cell) * size_t(bins) + size_t(in_bin)) * size_t(bins);
-  std::vector<float>& brdf = work_.brdf[s];
-  std::vector<float>& btdf = work_.btdf[s];
-  const bool keep = options_.keep_standard_errors;
-  std::array<double, 3> albedo_s1{}, albedo_s2{}, transmitted_s1{}, transmitted_s2{};
-  for (int o = 0; o < bins; ++o) {
-    const double out_proj = bins_.proj_solid_angle(o);
-    for (int c = 0; c < 3; ++c) {
-      const size_t local = size_t(o) * 3 + size_t(c);
-      const size_t index = (pair0 + size_t(o)) * 3 + size_t(c);
-      const double brdf_value = brdf_s1[local] / (kd * out_proj);
-      const double btdf_value = btdf_s1[local] / (kd * out_proj);
-      const double brdf_se = standard_error(brdf_s1[local], brdf_s2[local], k_rays) / out_proj;
-      const double btdf_se = standard_error(btdf_s1[local], btdf_s2[local], k_rays) / out_proj;
-      brdf[index] = static_cast<float>(brdf_value);
-      btdf[index] = static_cast<float>(btdf_value);
-      tally.brdf.add(brdf_value, brdf_se);
-      tally.btdf.add(btdf_value, btdf_se);
-      if (keep) {
-        tables_.brdf_se[s][index] = static_cast<float>(brdf_se);
-        tables_.btdf_se[s][index] = static_cast<float>(btdf_se);
-      }
-      // A ray exits in one bin only, so the per-ray albedo contributions'
-      // sums are the sums over the bins.
-      albedo_s1[size_t(c)] += brdf_s1[local];
-      albedo_s2[size_t(c)] += brdf_s2[local];
-      transmitted_s1[size_t(c)] += btdf_s1[local];
-      transmitted_s2[size_t(c)] += btdf_s2[local];
-    }
-  }
-  for (size_t c = 0; c < 3; ++c) {
-    const double se = standard_error(albedo_s1[c], albedo_s2[c], k_rays);
-    const double transmitted_se = standard_error(transmitted_s1[c], transmitted_s2[c], k_rays);
-    tally.albedo.add(albedo_s1[c] / kd, se);
-    tally.transmitted_albedo.add(transmitted_s1[c] / kd, transmitted_se);
-    if (keep) {
-      const size_t index = (size_t(cell) * size_t(bins) + size_t(in_bin)) * 3 + c;
-      tables_.albedo_se[s][index] = static_cast<float>(se);
-      tables_.transmitted_albedo_se[s][index] = static_cast<float>(transmitted_se);
-    }
-  }
-  const size_t t_index = size_t(cell) * size_t(bins) + size_t(in_bin);
-  const double transparency = double(untouched) / kd;
-  const double transparency_se = standard_error(double(untouched), double(untouched), k_rays);
-  work_.transparency[s][t_index] = static_cast<float>(transparency);
-  tally.transparency.add(transparency, transparency_se);
-  if (keep) tables_.transparency_se[s][t_index] = static_cast<float>(transparency_se);
-  result = tally;
-  return true;
+  return double(untouched) / double(k_rays);
 }
 
 // Step 3: level `level` from level + 1, each parent the mean of its four children.
@@ -502,34 +659,120 @@ Status check_options(const GonioOptions& options) {
       check_range(kPhase, "--bins", "bins_per_axis", options.bins_per_axis, kMinBinsPerAxis, kGonioMaxBinsPerAxis));
   LOOM_RETURN_IF_ERROR(check_range(kPhase, "--levels", "levels", options.levels, 1, kGonioMaxLevels));
   LOOM_RETURN_IF_ERROR(check_range(kPhase, "--samples", "samples", options.samples, 1, kGonioMaxSamples));
+  LOOM_RETURN_IF_ERROR(check_range(kPhase, "--walks", "walks", options.walks, 1, kGonioMaxWalks));
   LOOM_RETURN_IF_ERROR(check_range(kPhase, "--bounces", "bounces", options.bounces, 1, kGonioMaxBounces));
+  LOOM_RETURN_IF_ERROR(
+      check_range(kPhase, "--min-replicas", "min_replicas", options.min_replicas, 2, kGonioMaxReplicas));
+  LOOM_RETURN_IF_ERROR(check_range(kPhase, "--max-replicas", "max_replicas", options.max_replicas,
+                                   options.min_replicas, kGonioMaxReplicas));
+  if (!(options.target_error >= 0 && options.target_error <= 1))
+    return error("goniophotometer: --target-error (target_error) must be in [0, 1], got {}", options.target_error);
+  if (!(options.max_seconds >= 0 && options.max_seconds <= kGonioMaxSeconds))
+    return error("goniophotometer: --max-time (max_seconds) must be in [0, {}] seconds, got {}", kGonioMaxSeconds,
+                 options.max_seconds);
   return Status::ok();
 }
 
-uint64_t bsdf_memory_bytes(const GonioOptions& options) {
+uint64_t bsdf_memory_bytes(const GonioOptions& options, int threads) {
   GonioOptions o = options;
   o.levels = std::clamp(o.levels, 1, kGonioMaxLevels);
   o.bins_per_axis = std::clamp(o.bins_per_axis, kMinBinsPerAxis, kGonioMaxBinsPerAxis);
-  const uint64_t bins = uint64_t(o.bins_per_axis) * uint64_t(o.bins_per_axis);
+  const uint64_t sphere_bins = 2 * uint64_t(o.bins_per_axis) * uint64_t(o.bins_per_axis);
   const uint64_t finest = uint64_t(1) << (2 * (o.levels - 1));
-  return table_floats(o) * sizeof(float) + 2 * finest * bins * sizeof(ItemTally);
+  const uint64_t entries = finest * sphere_bins * sphere_bins * 3;
+  const uint64_t workers = uint64_t(threads > 0 ? threads : std::max(1u, std::thread::hardware_concurrency()));
+  // Sums (2 doubles), one replica's estimate (double), one int64 accumulator per worker.
+  return table_floats(o) * sizeof(float) + entries * (3 + workers) * 8 + finest * sphere_bins * 4 * 8;
 }
 
 GonioWork GonioWork::empty_for(const GonioOptions& options) {
   GonioWork work;
-  const uint64_t cells = uint64_t(1) << (2 * (std::max(options.levels, 1) - 1));
+  work.cells = uint64_t(1) << (2 * (std::max(options.levels, 1) - 1));
   work.bins = options.bins_per_axis * options.bins_per_axis;
-  work.items_per_side = cells * uint64_t(work.bins);
-  for (size_t s = 0; s < 2; ++s) {
-    work.brdf[s].assign(work.items_per_side * size_t(work.bins) * 3, 0.0f);
-    work.btdf[s].assign(work.items_per_side * size_t(work.bins) * 3, 0.0f);
-    work.transparency[s].assign(work.items_per_side, 0.0f);
-  }
-  work.tallies.assign(2 * work.items_per_side * kGonioTallyWords, 0);
-  work.done.reset(2 * work.items_per_side);
+  const size_t sb = 2 * size_t(work.bins);
+  work.sum.assign(work.cells * sb * sb * 3, 0.0);
+  work.sum_sq.assign(work.sum.size(), 0.0);
+  work.transparency_sum.assign(work.cells * sb, 0.0);
+  work.transparency_sum_sq.assign(work.transparency_sum.size(), 0.0);
+  work.albedo_sum.assign(work.cells * sb * 2 * 3, 0.0);
+  work.albedo_sum_sq.assign(work.albedo_sum.size(), 0.0);
   return work;
 }
 
+namespace {
+
+// The per-entry errors of the work's replicas, per table (docs/design.md §5);
+// fills the standard errors when `tables` keeps them.
+struct ErrorReport {
+  std::array<TableErrors, 6> tables;  // brdf_front, btdf_front, brdf_back, btdf_back, transparency_front, _back
+  std::array<TableErrors, 4> albedo;  // albedo_front, transmitted_albedo_front, albedo_back, transmitted_albedo_back
+};
+constexpr const char* kTableName[6] = {"brdf_front",   "btdf_front",         "brdf_back",
+                                       "btdf_back",    "transparency_front", "transparency_back"};
+constexpr const char* kAlbedoName[4] = {"albedo_front", "transmitted_albedo_front", "albedo_back",
+                                        "transmitted_albedo_back"};
+
+ErrorReport error_report(const GonioWork& w, const HemisphereBins& bins, BsdfTables* keep) {
+  ErrorReport report;
+  const int g = int(w.replicas_done);
+  const size_t b = size_t(w.bins), sb = 2 * b;
+  const double gd = g;
+  for (size_t cell = 0; cell < w.cells; ++cell) {
+    for (size_t in_side = 0; in_side < 2; ++in_side) {
+      for (size_t i = 0; i < b; ++i) {
+        const size_t in = in_side * b + i;
+        for (size_t out_side = 0; out_side < 2; ++out_side) {
+          // Table index: brdf when exiting on the incident side.
+          const size_t table = in_side * 2 + (out_side == in_side ? 0 : 1);
+          TableErrors& errors = report.tables[table];
+          std::array<double, 3> row_mean{};
+          for (size_t o = 0; o < b; ++o)
+            for (size_t c = 0; c < 3; ++c)
+              row_mean[c] += w.sum[((cell * sb + in) * sb + out_side * b + o) * 3 + c] / gd / double(b);
+          for (size_t o = 0; o < b; ++o) {
+            for (size_t c = 0; c < 3; ++c) {
+              const size_t e = ((cell * sb + in) * sb + out_side * b + o) * 3 + c;
+              const double value = w.sum[e] / gd, se = replica_se(w.sum[e], w.sum_sq[e], g);
+              errors.add_abs(se);
+              if (value > 0 && value >= 0.1 * row_mean[c]) errors.rel.push_back(se / value);
+              if (keep) {
+                const size_t k = ((cell * b + i) * b + o) * 3 + c;
+                (table % 2 == 0 ? keep->brdf_se : keep->btdf_se)[in_side][k] = float(se);
+              }
+            }
+          }
+        }
+      }
+    }
+    for (size_t in_side = 0; in_side < 2; ++in_side) {
+      TableErrors& errors = report.tables[4 + in_side];
+      double mean = 0;
+      for (size_t i = 0; i < b; ++i) mean += w.transparency_sum[cell * sb + in_side * b + i] / gd / double(b);
+      for (size_t i = 0; i < b; ++i) {
+        const size_t e = cell * sb + in_side * b + i;
+        const double value = w.transparency_sum[e] / gd;
+        const double se = replica_se(w.transparency_sum[e], w.transparency_sum_sq[e], g);
+        errors.add_abs(se);
+        if (value > 0 && value >= 0.1 * mean) errors.rel.push_back(se / value);
+        if (keep) keep->transparency_se[in_side][cell * b + i] = float(se);
+      }
+    }
+  }
+  (void)bins;
+  return report;
+}
+
+// True when every table with entries meets the target (median and 95th percentile).
+bool meets_target(ErrorReport& report, double target) {
+  if (!(target > 0)) return false;
+  for (TableErrors& t : report.tables) {
+    if (t.rel.empty()) continue;
+    if (t.quantile(0.5) > target || t.quantile(0.95) > 3 * target) return false;
+  }
+  return true;
+}
+
+}  // namespace
 
 Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& options) {
   const Timer timer;
@@ -544,119 +787,232 @@ Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& opt
     local_work = GonioWork::empty_for(options);
     work = &local_work;
   } else {
-    if (options.keep_standard_errors)
-      return error("goniophotometer: a resumable bake does not keep standard errors");
     const GonioWork expected = GonioWork::empty_for(options);
-    bool fits = work->items_per_side == expected.items_per_side && work->bins == expected.bins &&
-                work->tallies.size() == expected.tallies.size() && work->done.size() == expected.done.size();
-    for (size_t s = 0; s < 2; ++s)
-      fits = fits && work->brdf[s].size() == expected.brdf[s].size() &&
-             work->btdf[s].size() == expected.btdf[s].size() &&
-             work->transparency[s].size() == expected.transparency[s].size();
+    const bool fits = work->cells == expected.cells && work->bins == expected.bins &&
+                      work->sum.size() == expected.sum.size() && work->sum_sq.size() == expected.sum_sq.size() &&
+                      work->transparency_sum.size() == expected.transparency_sum.size() &&
+                      work->transparency_sum_sq.size() == expected.transparency_sum_sq.size() &&
+                      work->albedo_sum.size() == expected.albedo_sum.size() &&
+                      work->albedo_sum_sq.size() == expected.albedo_sum_sq.size() &&
+                      work->tallies.size() == size_t(work->replicas_done) * kGonioTallyWords;
     if (!fits) return error("goniophotometer: the work in progress was sized for other levels or bins");
   }
 
+  // Step 2: replicas, each on all threads, until the errors meet the target.
+  const Goniophotometer gonio(scene, options, std::move(*scatter));
+  const HemisphereBins bins(options.bins_per_axis);
+  const size_t table_size = gonio.table_size(), rows = gonio.rows();
+  const size_t b_all = size_t(bins.count()), sb_all = 2 * b_all;
+  std::vector<double> estimate(table_size), transparency(rows);
+  tbb::enumerable_thread_specific<Accumulator> accumulators([&] {
+    Accumulator a;
+    a.table.assign(table_size, 0);
+    return a;
+  });
+  bool target_met = false, stopped_by_time = false;
+  if (options.progress) options.progress->advance(work->replicas_done);
+  if (work->replicas_done >= uint32_t(options.min_replicas)) {
+    ErrorReport report = error_report(*work, bins, nullptr);
+    target_met = meets_target(report, options.target_error);
+  }
+  while (!target_met && work->replicas_done < uint32_t(options.max_replicas)) {
+    if (options.max_seconds > 0 && work->replicas_done >= 2 && timer.seconds() >= options.max_seconds) {
+      stopped_by_time = true;
+      break;
+    }
+    const uint32_t g = work->replicas_done;
+    for (Accumulator& a : accumulators) {
+      std::fill(a.table.begin(), a.table.end(), 0);
+      a.absorbed = {};
+      a.queries = a.lost = a.truncated = 0;
+    }
+    std::atomic<bool> stop{false};
+    tbb::parallel_for(tbb::blocked_range<uint64_t>(0, gonio.points(), 4), [&](const tbb::blocked_range<uint64_t>& r) {
+      const ScopedFlushDenormals flush;
+      Accumulator& acc = accumulators.local();
+      for (uint64_t k = r.begin(); k != r.end(); ++k) {
+        if (k % kPointsPerInterruptPoll == 0 && (stop.load(std::memory_order_relaxed) || interrupted())) {
+          stop = true;
+          return;
+        }
+        gonio.trace_point(g, k, acc);
+      }
+    });
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, rows, 8), [&](const tbb::blocked_range<size_t>& r) {
+      const ScopedFlushDenormals flush;
+      Accumulator& acc = accumulators.local();
+      for (size_t row = r.begin(); row != r.end(); ++row) {
+        if (row % kPointsPerInterruptPoll == 0 && (stop.load(std::memory_order_relaxed) || interrupted())) {
+          stop = true;
+          return;
+        }
+        transparency[row] = gonio.trace_transparency(g, row, acc);
+      }
+    });
+    if (stop || interrupted()) return interrupted_status();
+
+    // Fold the replica into the sums, in a fixed order.
+    ReplicaTally tally;
+    std::array<int64_t, 4> absorbed{};
+    std::fill(estimate.begin(), estimate.end(), 0.0);
+    std::vector<int64_t> total(table_size, 0);
+    for (const Accumulator& a : accumulators) {
+      for (size_t e = 0; e < table_size; ++e) total[e] += a.table[e];
+      for (size_t j = 0; j < 4; ++j) absorbed[j] += a.absorbed[j];
+      tally.queries += a.queries;
+      tally.lost += a.lost;
+      tally.truncated += a.truncated;
+    }
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, table_size, 1 << 14), [&](const tbb::blocked_range<size_t>& r) {
+      for (size_t e = r.begin(); e != r.end(); ++e) {
+        const double v = double(total[e]) * kInvFixedScale;
+        work->sum[e] += v;
+        work->sum_sq[e] += v * v;
+      }
+    });
+    for (size_t row = 0; row < rows; ++row) {
+      // The replica's directional albedo of the row, reflected (kind 0) and transmitted.
+      const size_t in_side = (row % sb_all) / b_all;
+      for (size_t kind = 0; kind < 2; ++kind) {
+        const size_t out_side = kind == 0 ? in_side : 1 - in_side;
+        for (size_t c = 0; c < 3; ++c) {
+          double albedo = 0;
+          for (size_t o = 0; o < b_all; ++o)
+            albedo += double(total[(row * sb_all + out_side * b_all + o) * 3 + c]) * kInvFixedScale *
+                      bins.proj_solid_angle(int(o));
+          work->albedo_sum[(row * 2 + kind) * 3 + c] += albedo;
+          work->albedo_sum_sq[(row * 2 + kind) * 3 + c] += albedo * albedo;
+        }
+      }
+      work->transparency_sum[row] += transparency[row];
+      work->transparency_sum_sq[row] += transparency[row] * transparency[row];
+    }
+    tally.points = gonio.points();
+    const double rows_per_side = double(rows) / 2;
+    for (size_t side = 0; side < 2; ++side) {
+      tally.lost_energy[side] = double(absorbed[side * 2]) * kInvFixedScale / rows_per_side;
+      tally.truncated_energy[side] = double(absorbed[side * 2 + 1]) * kInvFixedScale / rows_per_side;
+    }
+    const size_t at = work->tallies.size();
+    work->tallies.resize(at + kGonioTallyWords);
+    std::memcpy(work->tallies.data() + at, &tally, sizeof(tally));
+    work->replicas_done = g + 1;
+    if (options.progress) options.progress->advance();
+    if (work->after_item) work->after_item();
+    if (work->replicas_done >= uint32_t(options.min_replicas)) {
+      ErrorReport report = error_report(*work, bins, nullptr);
+      target_met = meets_target(report, options.target_error);
+    }
+  }
+  if (interrupted()) return interrupted_status();
+
+  // Step 3: the finest level is the replicas' mean; parents the mean of their children.
   BsdfTables tables;
   tables.levels = options.levels;
   tables.bins_per_axis = options.bins_per_axis;
-  const size_t bins = size_t(options.bins_per_axis) * size_t(options.bins_per_axis);
+  const size_t b = size_t(options.bins_per_axis) * size_t(options.bins_per_axis), sb = 2 * b;
+  const size_t finest_cells = size_t(work->cells);
+  const double gd = double(std::max<uint32_t>(work->replicas_done, 1));
   for (size_t s = 0; s < 2; ++s) {
     tables.brdf[s].resize(size_t(options.levels));
     tables.btdf[s].resize(size_t(options.levels));
     tables.transparency[s].resize(size_t(options.levels));
-    for (int level = 0; level < options.levels - 1; ++level) {  // the finest level is the work's
+    for (int level = 0; level < options.levels; ++level) {
       const size_t cells = size_t(1) << (2 * level);
-      tables.brdf[s][size_t(level)].assign(cells * bins * bins * 3, 0.0f);
-      tables.btdf[s][size_t(level)].assign(cells * bins * bins * 3, 0.0f);
-      tables.transparency[s][size_t(level)].assign(cells * bins, 0.0f);
+      tables.brdf[s][size_t(level)].assign(cells * b * b * 3, 0.0f);
+      tables.btdf[s][size_t(level)].assign(cells * b * b * 3, 0.0f);
+      tables.transparency[s][size_t(level)].assign(cells * b, 0.0f);
     }
-    if (options.keep_standard_errors) {
-      const size_t cells = size_t(1) << (2 * (options.levels - 1));
-      tables.brdf_se[s].assign(cells * bins * bins * 3, 0.0f);
-      tables.btdf_se[s].assign(cells * bins * bins * 3, 0.0f);
-      tables.transparency_se[s].assign(cells * bins, 0.0f);
-      tables.albedo_se[s].assign(cells * bins * 3, 0.0f);
-      tables.transmitted_albedo_se[s].assign(cells * bins * 3, 0.0f);
+    std::vector<float>& brdf = tables.brdf[s][size_t(options.levels - 1)];
+    std::vector<float>& btdf = tables.btdf[s][size_t(options.levels - 1)];
+    std::vector<float>& trans = tables.transparency[s][size_t(options.levels - 1)];
+    for (size_t cell = 0; cell < finest_cells; ++cell) {
+      for (size_t i = 0; i < b; ++i) {
+        const size_t in = s * b + i;
+        for (size_t o = 0; o < b; ++o) {
+          for (size_t c = 0; c < 3; ++c) {
+            const size_t k = ((cell * b + i) * b + o) * 3 + c;
+            brdf[k] = float(work->sum[((cell * sb + in) * sb + s * b + o) * 3 + c] / gd);
+            btdf[k] = float(work->sum[((cell * sb + in) * sb + (1 - s) * b + o) * 3 + c] / gd);
+          }
+        }
+        trans[cell * b + i] = float(work->transparency_sum[cell * sb + in] / gd);
+      }
     }
-  }
-
-  // Step 2.
-  const Goniophotometer gonio(scene, options, std::move(*scatter), tables, *work);
-  const uint64_t items_per_side = uint64_t(gonio.cells()) * uint64_t(gonio.cells()) * uint64_t(gonio.bin_count());
-  const uint64_t items = 2 * items_per_side;
-  if (options.progress) options.progress->advance(work->done.count());
-  tbb::parallel_for(tbb::blocked_range<uint64_t>(0, items, 1), [&](const tbb::blocked_range<uint64_t>& range) {
-    const ScopedFlushDenormals flush;
-    for (uint64_t item = range.begin(); item != range.end(); ++item) {
-      if (work->done.is_done(item)) continue;
-      if (interrupted()) return;
-      ItemTally tally;
-      if (!gonio.run_item(item, tally)) return;
-      std::memcpy(work->tallies.data() + item * kGonioTallyWords, &tally, sizeof(tally));
-      work->done.mark_done(item);
-      if (options.progress) options.progress->advance();
-      if (work->after_item) work->after_item();
-    }
-  });
-  if (interrupted()) return interrupted_status();
-  const size_t finest_level = size_t(options.levels - 1);
-  for (size_t s = 0; s < 2; ++s) {
-    tables.brdf[s][finest_level] = std::move(work->brdf[s]);
-    tables.btdf[s][finest_level] = std::move(work->btdf[s]);
-    tables.transparency[s][finest_level] = std::move(work->transparency[s]);
-  }
-
-  // Step 3.
-  for (size_t s = 0; s < 2; ++s) {
     for (int level = options.levels - 2; level >= 0; --level) {
       const int cells = 1 << level;
       const size_t l = size_t(level);
-      average_children(tables.brdf[s][l + 1], tables.brdf[s][l], cells, bins * bins * 3);
-      average_children(tables.btdf[s][l + 1], tables.btdf[s][l], cells, bins * bins * 3);
-      average_children(tables.transparency[s][l + 1], tables.transparency[s][l], cells, bins);
+      average_children(tables.brdf[s][l + 1], tables.brdf[s][l], cells, b * b * 3);
+      average_children(tables.btdf[s][l + 1], tables.btdf[s][l], cells, b * b * 3);
+      average_children(tables.transparency[s][l + 1], tables.transparency[s][l], cells, b);
+    }
+    if (options.keep_standard_errors) {
+      tables.brdf_se[s].assign(finest_cells * b * b * 3, 0.0f);
+      tables.btdf_se[s].assign(finest_cells * b * b * 3, 0.0f);
+      tables.transparency_se[s].assign(finest_cells * b, 0.0f);
+      tables.albedo_se[s].assign(finest_cells * b * 3, 0.0f);
+      tables.transmitted_albedo_se[s].assign(finest_cells * b * 3, 0.0f);
     }
   }
 
-  // Step 4, in item order so that the sums do not depend on the schedule.
-  static constexpr const char* kSideName[2] = {"front", "back"};
+  // Step 4: errors and tallies, in replica order.
+  ErrorReport report = error_report(*work, bins, options.keep_standard_errors ? &tables : nullptr);
   nlohmann::json summary = nlohmann::json::object();
-  for (size_t s = 0; s < 2; ++s) {
-    ItemTally total;
-    for (uint64_t item = s * items_per_side; item < (s + 1) * items_per_side; ++item) {
-      ItemTally t;
-      std::memcpy(static_cast<void*>(&t), work->tallies.data() + item * kGonioTallyWords, sizeof(t));
-      total.brdf.merge(t.brdf);
-      total.btdf.merge(t.btdf);
-      total.transparency.merge(t.transparency);
-      total.albedo.merge(t.albedo);
-      total.transmitted_albedo.merge(t.transmitted_albedo);
-      total.segments += t.segments;
-      total.lost += t.lost;
-      total.truncated += t.truncated;
-      total.lost_energy += t.lost_energy;
-      total.truncated_energy += t.truncated_energy;
+  for (size_t t = 0; t < 6; ++t) summary[kTableName[t]] = report.tables[t].json();
+  // The directional albedo sum_o table(i,o) projsolid(o), from each replica's own.
+  for (size_t in_side = 0; in_side < 2; ++in_side) {
+    for (size_t kind = 0; kind < 2; ++kind) {
+      TableErrors& errors = report.albedo[in_side * 2 + kind];
+      for (size_t cell = 0; cell < finest_cells; ++cell) {
+        for (size_t i = 0; i < b; ++i) {
+          for (size_t c = 0; c < 3; ++c) {
+            const size_t e = ((cell * sb + in_side * b + i) * 2 + kind) * 3 + c;
+            const double value = work->albedo_sum[e] / gd;
+            const double se = replica_se(work->albedo_sum[e], work->albedo_sum_sq[e], int(work->replicas_done));
+            errors.add_abs(se);
+            if (value > 0) errors.rel.push_back(se / value);
+            if (options.keep_standard_errors)
+              (kind == 0 ? tables.albedo_se : tables.transmitted_albedo_se)[in_side][(cell * b + i) * 3 + c] =
+                  float(se);
+          }
+        }
+      }
+      summary[kAlbedoName[in_side * 2 + kind]] = errors.json();
     }
-    tables.rays += total.segments;
-    tables.lost_paths += total.lost;
-    tables.truncated_paths += total.truncated;
-    const double incident = double(items_per_side) * double(options.samples);
-    tables.lost_fraction[s] = total.lost_energy / incident;
-    tables.truncated_fraction[s] = total.truncated_energy / incident;
-    const std::string side = kSideName[s];
-    summary["brdf_" + side] = total.brdf.json();
-    summary["btdf_" + side] = total.btdf.json();
-    summary["transparency_" + side] = total.transparency.json();
-    summary["albedo_" + side] = total.albedo.json();
-    summary["transmitted_albedo_" + side] = total.transmitted_albedo.json();
-    summary["lost_energy_fraction_" + side] = tables.lost_fraction[s];
-    summary["truncated_energy_fraction_" + side] = tables.truncated_fraction[s];
   }
-  tables.paths = items * uint64_t(options.samples);
+  for (uint32_t g = 0; g < work->replicas_done; ++g) {
+    ReplicaTally t;
+    std::memcpy(static_cast<void*>(&t), work->tallies.data() + size_t(g) * kGonioTallyWords, sizeof(t));
+    tables.rays += t.queries;
+    tables.paths += t.points;
+    tables.lost_paths += t.lost;
+    tables.truncated_paths += t.truncated;
+    for (size_t s = 0; s < 2; ++s) {
+      tables.lost_fraction[s] += t.lost_energy[s] / gd;
+      tables.truncated_fraction[s] += t.truncated_energy[s] / gd;
+    }
+  }
+  tables.replicas = int(work->replicas_done);
+  tables.target_met = target_met;
+  tables.stopped_by_time = stopped_by_time;
+  static constexpr const char* kSideName[2] = {"front", "back"};
+  for (size_t s = 0; s < 2; ++s) {
+    summary[std::string("lost_energy_fraction_") + kSideName[s]] = tables.lost_fraction[s];
+    summary[std::string("truncated_energy_fraction_") + kSideName[s]] = tables.truncated_fraction[s];
+  }
   summary["level"] = options.levels - 1;
   summary["samples"] = options.samples;
+  summary["walks"] = options.walks;
+  summary["replicas"] = tables.replicas;
+  summary["points"] = tables.paths;
+  summary["target_error"] = options.target_error;
+  summary["target_met"] = target_met;
+  summary["stopped_by_time"] = stopped_by_time;
   summary["lost_paths"] = tables.lost_paths;
   summary["truncated_paths"] = tables.truncated_paths;
-  summary["estimate"] = "i.i.d. standard errors of the finest level (stratification makes them pessimistic)";
+  summary["estimate"] =
+      "standard errors of the finest level from the spread of independent replicas; median_rel and p95_rel over the "
+      "entries at least a tenth of their row's mean";
   tables.error_summary = std::move(summary);
   tables.seconds = timer.seconds();
   return tables;

@@ -83,7 +83,22 @@ int main(int argc, char** argv) {
   app.add_option("-o,--output", output, "Output pack (.btfpack), written atomically")->required();
   app.add_option("--levels", opt.levels, fmt::format("Pyramid levels L (1..{}; level l has 2^l x 2^l cells)", loom::bake::kGonioMaxLevels));
   app.add_option("--bins", opt.bins_per_axis, fmt::format("Bins per axis N ({}..{}; N^2 bins a hemisphere)", loom::kMinBinsPerAxis, loom::bake::kGonioMaxBinsPerAxis));
-  app.add_option("--samples", opt.samples, fmt::format("Rays per finest cell and incident bin (1..{})", loom::bake::kGonioMaxSamples));
+  app.add_option("--samples", opt.samples,
+                 fmt::format("BSDF escape rays per finest cell and incident bin, per replica (1..{})",
+                             loom::bake::kGonioMaxSamples));
+  app.add_option("--walks", opt.walks,
+                 fmt::format("BSDF inter-reflection walks per surface point and side, per replica (1..{})",
+                             loom::bake::kGonioMaxWalks));
+  app.add_option("--target-error", opt.target_error,
+                 "Add BSDF replicas until every table's median per-entry relative standard error is at most this "
+                 "and its 95th percentile at most 3 times it (0: run --max-replicas)");
+  app.add_option("--min-replicas", opt.min_replicas,
+                 fmt::format("Fewest BSDF replicas (2..{})", loom::bake::kGonioMaxReplicas));
+  app.add_option("--max-replicas", opt.max_replicas,
+                 fmt::format("Most BSDF replicas ({}..{}, at least --min-replicas)", 2, loom::bake::kGonioMaxReplicas));
+  app.add_option("--max-time", opt.max_seconds,
+                 "Stop adding BSDF replicas after this many seconds of the phase (0: no limit; such a bake is not "
+                 "reproducible)");
   app.add_option("--bounces", opt.bounces, fmt::format("Most interactions per path (1..{}; Russian roulette after 3)", loom::bake::kGonioMaxBounces));
   app.add_option("--seed", opt.seed, "Random seed (the same seed gives the same pack on any thread count)");
   app.add_option("--threads", opt.threads, fmt::format("Worker threads (0 = all cores, at most {})", loom::kMaxThreads));
