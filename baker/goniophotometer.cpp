@@ -594,6 +594,7 @@ double Goniophotometer::trace_transparency(uint32_t replica, size_t row, Accumul
   const double inv_cells = 1.0 / axis_cells_;
   uint64_t untouched = 0;
   for (int k = 0; k < k_rays; ++k) {
+    if (k % 1024 == 1023 && interrupted()) return 0;  // the replica is dropped
     double su, sv, du, dv;
     if (k < strata) {
       const int ds = static_cast<int>(direction_stratum[size_t(k)]);

@@ -73,8 +73,10 @@ TEST(Bake, FlatTileGivesLambertianPack) {
         for (int i = 0; i < bins.count(); ++i) {
           double directional_albedo = 0;
           for (int o = 0; o < bins.count(); ++o) directional_albedo += double((*brdf)(u, v, i, o, 0)) * bins.proj_solid_angle(o);
-          // Every path reflects exactly once: the albedo is exact up to float sums.
-          EXPECT_NEAR(directional_albedo, albedo, 1e-4) << "level " << level << " cell " << u << "," << v << " bin " << i;
+          // Every walk leaves the plane at once: the albedo is exact up to how
+          // the surface points fall in the cells (32 per cell and replica here,
+          // at least 8 replicas: about 1% for the mean; 5% is over 5 sigma).
+          EXPECT_NEAR(directional_albedo, albedo, 0.05 * albedo) << "level " << level << " cell " << u << "," << v << " bin " << i;
           EXPECT_EQ((*transparency)(u, v, i), 0.0f);
         }
   }

@@ -40,17 +40,15 @@ Works make_works(const CheckpointPhases& p) {
   Works w;
   w.key.fields = {{"sample", "grid.obj"}, {"--seed", 7}};
   w.bsdf = GonioWork::empty_for(p.bsdf);
-  for (size_t item : {size_t(0), size_t(5), size_t(17)}) {
-    const size_t side = item / w.bsdf.items_per_side, local = item % w.bsdf.items_per_side;
-    const size_t slice = size_t(w.bsdf.bins) * 3;
-    for (size_t i = 0; i < slice; ++i) {
-      w.bsdf.brdf[side][local * slice + i] = float(item) + 0.01f * float(i);
-      w.bsdf.btdf[side][local * slice + i] = -float(item) - 0.01f * float(i);
-    }
-    w.bsdf.transparency[side][local] = 0.25f * float(item);
-    w.bsdf.tallies[item * kGonioTallyWords + 3] = item * 1000 + 1;
-    w.bsdf.done.mark_done(item);
+  w.bsdf.replicas_done = 3;
+  for (size_t e = 0; e < w.bsdf.sum.size(); e += 7) {
+    w.bsdf.sum[e] = 0.01 * double(e) + 0.5;
+    w.bsdf.sum_sq[e] = 0.001 * double(e);
   }
+  for (size_t e = 0; e < w.bsdf.transparency_sum.size(); ++e) w.bsdf.transparency_sum[e] = 0.25 * double(e);
+  for (size_t e = 0; e < w.bsdf.albedo_sum.size(); e += 3) w.bsdf.albedo_sum_sq[e] = 0.125 * double(e);
+  w.bsdf.tallies.assign(3 * kGonioTallyWords, 0);
+  for (size_t g = 0; g < 3; ++g) w.bsdf.tallies[g * kGonioTallyWords + 3] = g * 1000 + 1;
   w.shadow = ShadowWork::empty_for(p.patches, p.shadow);
   for (size_t patch : {size_t(1), size_t(3)}) {
     w.shadow.words[patch * w.shadow.words_per_patch] = 0x5a5a00ffu + patch;
@@ -85,7 +83,6 @@ std::string encode(const Works& w, bool fi_complete) {
   CheckpointContents c;
   c.key = &w.key;
   c.bsdf = &w.bsdf;
-  c.bsdf_tables = GonioFinestTables::of(w.bsdf);
   c.shadow = &w.shadow;
   c.shadow_words = &w.shadow.words;
   if (fi_complete) {
@@ -106,10 +103,7 @@ Result<Checkpoint> load(std::string bytes, const CheckpointPhases& phases) {
 std::string reencode(const Checkpoint& c, const CheckpointKey& key) {
   CheckpointContents out;
   out.key = &key;
-  if (c.bsdf) {
-    out.bsdf = &*c.bsdf;
-    out.bsdf_tables = GonioFinestTables::of(*c.bsdf);
-  }
+  if (c.bsdf) out.bsdf = &*c.bsdf;
   if (c.shadow) {
     out.shadow = &*c.shadow;
     out.shadow_words = &c.shadow->words;
@@ -147,10 +141,11 @@ TEST(CheckpointSections, EveryPhaseDecodesToWhatItSaved) {
     auto c = load(bytes, phases);
     ASSERT_TRUE(c) << c.message();
     ASSERT_TRUE(c->bsdf && c->shadow);
-    EXPECT_EQ(c->bsdf->done.count(), 3u);
-    EXPECT_EQ(c->bsdf->brdf, w.bsdf.brdf);
-    EXPECT_EQ(c->bsdf->btdf, w.bsdf.btdf);
-    EXPECT_EQ(c->bsdf->transparency, w.bsdf.transparency);
+    EXPECT_EQ(c->bsdf->replicas_done, 3u);
+    EXPECT_EQ(c->bsdf->sum, w.bsdf.sum);
+    EXPECT_EQ(c->bsdf->sum_sq, w.bsdf.sum_sq);
+    EXPECT_EQ(c->bsdf->transparency_sum, w.bsdf.transparency_sum);
+    EXPECT_EQ(c->bsdf->albedo_sum_sq, w.bsdf.albedo_sum_sq);
     EXPECT_EQ(c->bsdf->tallies, w.bsdf.tallies);
     EXPECT_EQ(c->shadow->words, w.shadow.words);
     EXPECT_EQ(c->shadow->done.count(), 2u);

@@ -146,6 +146,10 @@ GonioOptions small_options(int levels, int bins_per_axis, int samples, int bounc
   o.samples = samples;
   o.bounces = bounces;
   o.keep_standard_errors = true;
+  // 32 replicas: an entry's error over its reported standard error is then
+  // t-distributed with 31 degrees of freedom, P(|t| > kSigmas) ~ 2e-5 (with 8
+  // it would be ~1.6e-3, tens of entries over 5 sigma in a table of 10^4).
+  o.min_replicas = o.max_replicas = 32;
   return o;
 }
 
@@ -162,39 +166,30 @@ double chi_square_quantile(int dof, double z) {
 }
 constexpr double kChiSquareZ = 4;
 
-// The standard error of a finest BRDF/BTDF entry of a flat tile, in closed
-// form. A ray (each carries 1/K of the incident energy) is routed to this table
-// with probability p and factor f (rho/p or tau/(1-p)), and exits in bin o with
-// probability p_o = projsolid(o)/pi (cosine-weighted bounce off a plane). So
-// its value x has E[x^2] = f^2 p p_o and E[x] = f p p_o. The K/(K-1) covers the
-// padded stratification's worst case; stratification otherwise only helps.
-double flat_entry_sigma(const HemisphereBins& bins, int out, double f, double p, int k) {
-  const double p_o = bins.proj_solid_angle(out) / kPiD;
-  const double mean = f * p * p_o;
-  const double var = std::max(0.0, f * f * p * p_o - mean * mean);
-  return std::sqrt(var / std::max(1, k - 1)) / bins.proj_solid_angle(out);
-}
-
-// Checks brdf-like table `table[level]` of a flat tile against value[c] at
-// every level, cell, bin pair and channel, with sigma per finest entry from
-// sigma_of(in, out, c) scaled to the level.
-void expect_flat_table(const std::vector<std::vector<float>>& table, const HemisphereBins& bins, int levels,
-                       const Rgb& value, const std::function<double(int, int, int)>& sigma_of,
-                       const char* what) {
+// Checks brdf-like table `table[level]` of a flat tile against value[c] / pi at
+// every level, cell, bin pair and channel, within kSigmas of the entry's
+// reported standard error `se` (finest level, the replicas' spread; a level-l
+// entry is the mean of 4^(L-1-l) finest cells, whose errors are independent
+// or, sharing points, positively correlated: their largest se bounds it).
+void expect_flat_table(const std::vector<std::vector<float>>& table, const std::vector<float>& se,
+                       const HemisphereBins& bins, int levels, const Rgb& value, const char* what) {
   const int b = bins.count();
+  const int finest = 1 << (levels - 1);
   int failures = 0;
   for (int level = 0; level < levels; ++level) {
-    const int cells = 1 << level;
-    // A level-l entry is the mean of 4^(L-1-l) independent finest entries.
-    const double scale = 1.0 / double(1 << (levels - 1 - level));
+    const int cells = 1 << level, ratio = finest / cells;
     for (int cv = 0; cv < cells; ++cv)
       for (int cu = 0; cu < cells; ++cu)
         for (int in = 0; in < b; ++in)
           for (int out = 0; out < b; ++out)
             for (int c = 0; c < 3; ++c) {
+              double sigma = 0;
+              for (int fv = cv * ratio; fv < (cv + 1) * ratio; ++fv)
+                for (int fu = cu * ratio; fu < (cu + 1) * ratio; ++fu)
+                  sigma = std::max(sigma, double(se[bsdf_index(finest, b, fu, fv, in, out, c)]));
               const double got = double(table[size_t(level)][bsdf_index(cells, b, cu, cv, in, out, c)]);
               const double want = double(value[c]) / kPiD;
-              const double tol = kSigmas * sigma_of(in, out, c) * scale + 1e-6 * want;
+              const double tol = kSigmas * sigma + 1e-6 * want;
               if (std::fabs(got - want) > tol && ++failures <= 5)
                 ADD_FAILURE() << what << " level " << level << " cell (" << cu << "," << cv << ") bins " << in
                               << "->" << out << " channel " << c << ": " << got << " vs " << want << " (tol "
@@ -261,41 +256,42 @@ TEST(GonioIncidentSampling, CosineWeightedInsideEachBin) {
 TEST(GonioFlatTile, LambertianIsAlbedoOverPiEverywhere) {
   const Rgb albedo(0.2f, 0.5f, 0.8f);
   const Sample sample = flat_tile(albedo);
-  const GonioOptions options = small_options(3, 4, 1024);
+  GonioOptions options;  // the defaults, with 32 replicas (see small_options)
+  options.keep_standard_errors = true;
+  options.min_replicas = options.max_replicas = 32;
   auto tables = bake(sample, options);
   ASSERT_TRUE(tables) << tables.message();
   const HemisphereBins bins(options.bins_per_axis);
   for (int side = 0; side < 2; ++side) {
-    expect_flat_table(
-        tables->brdf[size_t(side)], bins, options.levels, albedo,
-        [&](int /*in*/, int out, int c) { return flat_entry_sigma(bins, out, double(albedo[c]), 1, options.samples); },
-        side == 0 ? "brdf front" : "brdf back");
+    expect_flat_table(tables->brdf[size_t(side)], tables->brdf_se[size_t(side)], bins, options.levels, albedo,
+                      side == 0 ? "brdf front" : "brdf back");
     EXPECT_TRUE(all_zero(tables->btdf[size_t(side)]));
     EXPECT_TRUE(all_zero(tables->transparency[size_t(side)]));
   }
-  // Every path reflects once: two segments each, nothing truncated. A segment
-  // is lost only when it runs kMaxCellCrossings cells inside the slab, i.e. at
-  // cos(theta) < 2e-3 / 4096 ~ 5e-7: cosine-distributed directions do that
-  // with probability ~ (5e-7)^2 (expected count here ~1e-7).
+  // Every walk leaves the plane at once: nothing truncated. An escape ray is
+  // lost only when it runs kMaxCellCrossings cells inside the slab, i.e. at
+  // |w.z| < 2e-3 / 4096 ~ 5e-7, which uniform directions in the outermost bins
+  // reach with probability ~1e-6 each.
   EXPECT_EQ(tables->truncated_paths, 0u);
-  EXPECT_EQ(tables->lost_paths, 0u);
-  EXPECT_EQ(tables->paths, uint64_t(2) * 16 * 16 * 1024);
-  // Two segments a path, each one Embree query per tile cell it crosses.
-  EXPECT_GE(tables->rays, 2 * tables->paths);
-  EXPECT_LT(tables->rays, 8 * tables->paths);
-  // The summary names every table.
+  EXPECT_LE(tables->lost_paths, tables->rays / 100000);
+  const uint64_t cells = 16, sphere_bins = 128, samples = uint64_t(options.samples);
+  EXPECT_EQ(tables->paths, uint64_t(tables->replicas) * cells * samples / 2);
+  // At least one query per escape ray (2 per sphere bin) and transparency ray.
+  EXPECT_GE(tables->rays, tables->paths * 2 * sphere_bins + uint64_t(tables->replicas) * cells * sphere_bins * samples);
+  // The summary names every table, with its per-entry errors.
   for (const char* key : {"brdf_front", "btdf_front", "transparency_front", "albedo_front", "brdf_back",
                           "btdf_back", "transparency_back", "albedo_back"})
     EXPECT_TRUE(tables->error_summary.contains(key)) << key;
+  EXPECT_GT(tables->error_summary["brdf_front"]["entries"].get<uint64_t>(), 0u);
   EXPECT_EQ(tables->error_summary["truncated_energy_fraction_front"].get<double>(), 0.0);
 }
 
 TEST(GonioFlatTile, DirectionalAlbedoIsTheAlbedo) {
-  // Every ray carries the same energy and reflects exactly once: the
-  // directional albedo is the albedo, item by item, up to float sums.
+  // Every walk leaves the plane at once: the directional albedo is the albedo,
+  // up to how the points fall in the cells (the reported error).
   const Rgb albedo(0.3f, 0.6f, 0.9f);
   const Sample sample = flat_tile(albedo);
-  const GonioOptions options = small_options(2, 4, 64);
+  const GonioOptions options = small_options(2, 4, 256);
   auto tables = bake(sample, options);
   ASSERT_TRUE(tables) << tables.message();
   const HemisphereBins bins(options.bins_per_axis);
@@ -308,8 +304,10 @@ TEST(GonioFlatTile, DirectionalAlbedoIsTheAlbedo) {
           for (int out = 0; out < b; ++out)
             a += double(tables->brdf[size_t(side)][1][bsdf_index(2, b, cell % 2, cell / 2, in, out, c)]) *
                  bins.proj_solid_angle(out);
-          EXPECT_NEAR(a, double(albedo[c]), 1e-5) << "side " << side << " cell " << cell << " bin " << in;
-          EXPECT_EQ(tables->albedo_se[size_t(side)][(size_t(cell) * size_t(b) + size_t(in)) * 3 + size_t(c)], 0.0f);
+          const double se = double(tables->albedo_se[size_t(side)][(size_t(cell) * size_t(b) + size_t(in)) * 3 + size_t(c)]);
+          EXPECT_NEAR(a, double(albedo[c]), kSigmas * se + 1e-5) << "side " << side << " cell " << cell << " bin " << in;
+          // The points fall in the cells a few per cent unevenly, no more.
+          EXPECT_LT(se, 0.02 * double(albedo[c]));
         }
 }
 
@@ -320,18 +318,9 @@ TEST(GonioFlatTile, ThinSheetSplitsIntoBrdfAndBtdf) {
   auto tables = bake(sample, options);
   ASSERT_TRUE(tables) << tables.message();
   const HemisphereBins bins(options.bins_per_axis);
-  const double p = double(rho.mean() / (rho.mean() + tau.mean()));  // the hero probability of reflecting
   for (int side = 0; side < 2; ++side) {
-    expect_flat_table(
-        tables->brdf[size_t(side)], bins, options.levels, rho,
-        [&](int /*in*/, int out, int c) { return flat_entry_sigma(bins, out, double(rho[c]) / p, p, options.samples); },
-        "brdf");
-    expect_flat_table(
-        tables->btdf[size_t(side)], bins, options.levels, tau,
-        [&](int /*in*/, int out, int c) {
-          return flat_entry_sigma(bins, out, double(tau[c]) / (1 - p), 1 - p, options.samples);
-        },
-        "btdf");
+    expect_flat_table(tables->brdf[size_t(side)], tables->brdf_se[size_t(side)], bins, options.levels, rho, "brdf");
+    expect_flat_table(tables->btdf[size_t(side)], tables->btdf_se[size_t(side)], bins, options.levels, tau, "btdf");
     EXPECT_TRUE(all_zero(tables->transparency[size_t(side)]));
   }
 }
@@ -399,7 +388,6 @@ TEST(GonioHoleSheet, LosslessSheetConservesEnergy) {
   Sample lossless = sample;
   const Rgb rho = lossless.mesh.materials[0].reflectance, tau(0.4f, 0.7f, 1.0f);
   lossless.mesh.materials[0].transmittance = tau;
-  const double p = double(rho.mean() / (rho.mean() + tau.mean()));
   const GonioOptions options = small_options(2, 4, 256);
   auto tables = bake(lossless, options);
   ASSERT_TRUE(tables) << tables.message();
@@ -415,9 +403,12 @@ TEST(GonioHoleSheet, LosslessSheetConservesEnergy) {
             total += (double(tables->brdf[size_t(side)][1][e]) + double(tables->btdf[size_t(side)][1][e])) *
                      bins.proj_solid_angle(out);
           }
-          const double fr = double(rho[c]) / p, ft = double(tau[c]) / (1 - p);
-          const double var = std::max(0.0, p * fr * fr + (1 - p) * ft * ft - 1);
-          EXPECT_NEAR(total, 1.0, kSigmas * std::sqrt(var / (options.samples - 1)) + 1e-5)
+          // The three parts' reported errors, added (a bound whatever their correlation).
+          const size_t a = (size_t(cell) * size_t(b) + size_t(in)) * 3 + size_t(c);
+          const double se = double(tables->albedo_se[size_t(side)][a]) +
+                            double(tables->transmitted_albedo_se[size_t(side)][a]) +
+                            double(tables->transparency_se[size_t(side)][size_t(cell) * size_t(b) + size_t(in)]);
+          EXPECT_NEAR(total, 1.0, kSigmas * se + 1e-5)
               << "side " << side << " cell " << cell << " bin " << in << " channel " << c;
         }
 }
@@ -644,6 +635,49 @@ TEST(GonioShift, HalfPeriodShiftLeavesLevelZero) {
     ++dof;
   }
   EXPECT_LE(chi2, chi_square_quantile(dof, kChiSquareZ)) << "dof " << dof;
+}
+
+// --- (f2) honest errors ----------------------------------------------------------
+
+// Two bakes with different seeds differ, entry by entry, by sqrt(2) x the
+// reported standard error: the root-mean-square of the differences over the
+// root-mean-square of sqrt(se_a^2 + se_b^2) is 1 within 20% (a bound
+// derived from the replicas' own noise: with 32 replicas a single se^2 has a
+// relative spread of sqrt(2/31) = 25%, averaged here over thousands of entries).
+TEST(GonioHonesty, TwoSeedsDifferByTheReportedError) {
+  // An opaque height field (BRDF only) and a translucent one (BRDF and BTDF).
+  for (const bool holed : {false, true}) {
+  Sample sample = bumpy(Rgb(0.5f, 0.4f, 0.3f));
+  if (holed) sample.mesh.materials[0].transmittance = Rgb(0.4f, 0.3f, 0.2f);
+  GonioOptions options = small_options(2, 4, 32);
+  options.seed = 11;
+  auto a = bake(sample, options);
+  options.seed = 12;
+  auto b = bake(sample, options);
+  ASSERT_TRUE(a) << a.message();
+  ASSERT_TRUE(b) << b.message();
+  for (size_t side = 0; side < 2; ++side) {
+    const auto check = [&](const std::vector<float>& va, const std::vector<float>& vb, const std::vector<float>& sa,
+                           const std::vector<float>& sb, const char* what) {
+      double diff2 = 0, var = 0;
+      size_t n = 0;
+      for (size_t e = 0; e < va.size(); ++e) {
+        if (!(va[e] > 0 && vb[e] > 0)) continue;
+        const double d = double(va[e]) - double(vb[e]);
+        diff2 += d * d;
+        var += double(sa[e]) * double(sa[e]) + double(sb[e]) * double(sb[e]);
+        ++n;
+      }
+      ASSERT_GT(n, 100u) << what;
+      const double ratio = std::sqrt(diff2 / var);
+      EXPECT_GT(ratio, 0.8) << what << " side " << side << ": the errors are overstated";
+      EXPECT_LT(ratio, 1.2) << what << " side " << side << ": the errors are understated";
+    };
+    const size_t finest = size_t(options.levels - 1);
+    check(a->brdf[side][finest], b->brdf[side][finest], a->brdf_se[side], b->brdf_se[side], "brdf");
+    if (holed) check(a->btdf[side][finest], b->btdf[side][finest], a->btdf_se[side], b->btdf_se[side], "btdf");
+  }
+  }
 }
 
 // --- (g) determinism -----------------------------------------------------------

@@ -32,12 +32,15 @@ void write_bytes(const fs::path& path, const std::string& bytes) {
   out << bytes;
 }
 
-// A tiny bake of the wire grid: 32 bsdf items, ~40 patches, a few ms.
+// A tiny bake of the wire grid: 16 bsdf replicas, ~40 patches, a few ms.
 BakeOptions tiny_options(int threads) {
   BakeOptions o;
   o.levels = 2;
   o.bins_per_axis = 2;
   o.samples = 16;
+  o.walks = 4;
+  o.min_replicas = 16;
+  o.max_replicas = 16;
   o.bounces = 4;
   o.seed = 7;
   o.threads = threads;
@@ -129,7 +132,7 @@ TEST_P(ResumeSplit, GivesTheUninterruptedPackByteForByte) {
   const auto& r = stats.json()["resume"];
   EXPECT_TRUE(r["resumed"].get<bool>());
   const uint64_t bsdf_items = r["bsdf_items"].get<uint64_t>(), patches = r["shadow_patches"].get<uint64_t>();
-  EXPECT_EQ(bsdf_items, 32u);
+  EXPECT_EQ(bsdf_items, 16u);
   const uint64_t bsdf_reused = r["bsdf_items_reused"].get<uint64_t>();
   const uint64_t shadow_reused = r["shadow_patches_reused"].get<uint64_t>();
   const uint64_t fi_reused = r["interreflection_patches_reused"].get<uint64_t>();
@@ -178,7 +181,7 @@ TEST_F(Resume, ResumingTwiceFromSuccessiveStops) {
   Stats stats;
   ASSERT_TRUE(resume(tiny_options(2), stats).is_ok());
   EXPECT_TRUE(read_bytes(pack_) == expected);
-  EXPECT_EQ(stats.json()["resume"]["bsdf_items_reused"].get<uint64_t>(), 32u);
+  EXPECT_EQ(stats.json()["resume"]["bsdf_items_reused"].get<uint64_t>(), 16u);
 }
 
 TEST_F(Resume, RefusesACheckpointForOtherOptionsAndSaysWhich) {
