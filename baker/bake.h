@@ -41,7 +41,7 @@ struct BakeOptions {
   // [min_replicas, max_replicas] and max_seconds (0: no limit).
   int samples = 64;
   int walks = 16;
-  int min_replicas = 8;
+  int min_replicas = 16;
   int max_replicas = 64;
   double target_error = 0.01;
   double max_seconds = 0;

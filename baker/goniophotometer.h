@@ -82,7 +82,7 @@ struct GonioOptions {
   // percentile at most 3 * target_error (0: run max_replicas), or until
   // max_seconds of this phase have passed (0: no limit; a bake stopped by it
   // is not reproducible). 2 <= min_replicas <= max_replicas <= kGonioMaxReplicas.
-  int min_replicas = 8;
+  int min_replicas = 16;
   int max_replicas = 64;
   double target_error = 0.01;
   double max_seconds = 0;

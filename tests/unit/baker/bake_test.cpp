@@ -76,7 +76,7 @@ TEST(Bake, FlatTileGivesLambertianPack) {
           // Every walk leaves the plane at once: the albedo is exact up to how
           // the surface points fall in the cells (32 per cell and replica here,
           // at least 8 replicas: about 1% for the mean; 5% is over 5 sigma).
-          EXPECT_NEAR(directional_albedo, albedo, 0.05 * albedo) << "level " << level << " cell " << u << "," << v << " bin " << i;
+          EXPECT_NEAR(directional_albedo, albedo, 0.05 * double(albedo)) << "level " << level << " cell " << u << "," << v << " bin " << i;
           EXPECT_EQ((*transparency)(u, v, i), 0.0f);
         }
   }

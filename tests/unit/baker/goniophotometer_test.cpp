@@ -377,16 +377,13 @@ TEST(GonioHoleSheet, FinerCellsAreInsideOrOutsideTheHole) {
 }
 
 TEST(GonioHoleSheet, LosslessSheetConservesEnergy) {
-  // Reflectance + transmittance = 1 and one interaction at most (no roulette):
-  // per incident bin and channel sum_o (brdf + btdf) projsolid(o) +
-  // transparency = 1. A ray on the sheet leaves with rho/p with probability p
-  // or tau/(1-p) otherwise (the hero choice): exact for the channel where both
-  // are 1 (green), within sigma^2 <= (p (rho/p)^2 + (1-p) (tau/(1-p))^2 - 1) / (K-1)
-  // elsewhere.
+  // Reflectance + transmittance = 1 and one interaction at most: per incident
+  // bin and channel sum_o (brdf + btdf) projsolid(o) + transparency = 1, within
+  // the three parts' reported errors.
   const Sample sample =
       grid_sheet([](int i, int j) { return !(in_center(i) && in_center(j)); }, Rgb(0.6f, 0.3f, 0.0f));
   Sample lossless = sample;
-  const Rgb rho = lossless.mesh.materials[0].reflectance, tau(0.4f, 0.7f, 1.0f);
+  const Rgb tau(0.4f, 0.7f, 1.0f);
   lossless.mesh.materials[0].transmittance = tau;
   const GonioOptions options = small_options(2, 4, 256);
   auto tables = bake(lossless, options);
