@@ -8,6 +8,7 @@ list(FILTER LOOM_BAKER_SOURCES EXCLUDE REGEX ".*/main\\.cpp$")
 # slow to compile (clipping ~75 s) and adds -frounding-math to what links it.
 set(LOOM_BAKER_CGAL_SOURCES
   ${CMAKE_CURRENT_SOURCE_DIR}/sample_clip.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/sample_fidelity.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/sample_remesh.cpp)
 list(REMOVE_ITEM LOOM_BAKER_SOURCES ${LOOM_BAKER_CGAL_SOURCES})
 add_library(loom_baker_cgal STATIC ${LOOM_BAKER_CGAL_SOURCES})

@@ -182,6 +182,7 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   stats.set("prepare/max_seam_mismatch", prep.max_seam_mismatch);
   stats.set("prepare/mean_patch_area", prep.mean_patch_area);
   stats.set("prepare/warnings", prep.warnings);
+  for (const auto& [key, value] : preparation_stats(prep).items()) stats.set(key, value);
   stats.set("sample/z_min", sample.z_min);
   stats.set("sample/z_max", sample.z_max);
 
@@ -334,6 +335,7 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
         {"micro_patches", prep.micro_patches},
         {"max_seam_mismatch", prep.max_seam_mismatch}}},
       {"error_summary", error_summary}};
+  metadata["preparation"] = preparation_json(prep);
 
   PackHeader header;
   header.bins_per_axis = options.bins_per_axis;

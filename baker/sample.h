@@ -16,6 +16,9 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json_fwd.hpp>
+
+#include "baker/sample_fidelity.h"
 #include "common/math.h"
 #include "common/mesh.h"
 #include "common/status.h"
@@ -60,6 +63,18 @@ struct PrepareReport {
   double mean_patch_area = 0;         // tile units^2
   size_t interior_boundary_edges = 0; // rims of holes and thin sheets (allowed; the seams are not among them)
   size_t flipped_components = 0;      // connected components whose orientation was reversed
+  size_t feature_edges = 0;           // edges the remesher protected as sharp features (beyond boundaries)
+  // How the micro-patches were made: "remesh" (isotropic, features protected),
+  // "split" (split-only refinement: the input surface exactly) or "input" (the
+  // clipped, repaired triangles as they are: remesh = false, or the last
+  // fallback). fallback_reason says why remeshing (and splitting) were not
+  // kept, empty when the first method was.
+  std::string method;
+  std::string fallback_reason;
+  // The prepared sample against the clipped, repaired, not remeshed one
+  // (baker/sample_fidelity.h); zero changes for "input".
+  Fidelity fidelity;
+  double fidelity_seconds = 0;        // time spent measuring it (part of preparation)
   std::vector<std::string> warnings;
 };
 
@@ -83,8 +98,23 @@ Result<Mesh> load_raw_sample(const std::filesystem::path& path, const std::strin
 // match within seam_tolerance (unless allow_seam_mismatch: then a warning),
 // and z overrides that cut the geometry; a zero-thickness slab (a flat sheet,
 // holed or not) is padded by 1e-4 each side. Boundary edges inside the tile
-// (holed sheets, ribbons) are allowed. See the top of sample_prepare.cpp.
+// (holed sheets, ribbons) are allowed. A remeshed sample is checked against
+// the unremeshed one (Hausdorff distance, area, transparency:
+// baker/sample_fidelity.h); beyond the bounds preparation falls back to
+// split-only refinement, then to the input triangles, with a warning, and
+// report.method says which. See the top of sample_prepare.cpp.
 Result<Sample> prepare_sample(const Mesh& raw, const PrepareOptions& options, const std::string& source,
                               PrepareReport* report = nullptr);
+
+// The report's fidelity figures as the pack's metadata "preparation" object
+// (docs/design.md §5.1): method, fallback_reason (null when none), hausdorff,
+// area_change, transparency {angles_deg, before, after, change}, feature_edges
+// and the bounds. Deterministic (no timings): it goes into the pack's bytes.
+nlohmann::json preparation_json(const PrepareReport& report);
+
+// The same as flat stats keys under "prepare/" (prepare/hausdorff,
+// prepare/area_change, prepare/transparency_change_0, ...), plus the time the
+// checks took (time/prepare_fidelity_s), for loom-bake --stats.
+nlohmann::json preparation_stats(const PrepareReport& report);
 
 }  // namespace loom::bake

@@ -48,8 +48,12 @@ Result<Mesh> clip_to_tile(const Mesh& mesh, const std::string& source, ClipStats
 // short boundary edges are coarsened (a seam vertex only with its partner on
 // the opposite side), so seams that shared their vertices still do. The caller
 // splits protected edges to at most `target_edge_length` beforehand (CGAL
-// requires them shorter than 4/3 of the target).
+// requires them shorter than 4/3 of the target). With feature_angle_deg > 0,
+// edges whose faces' normals differ by more than that angle (CGAL's
+// detect_sharp_edges) are protected too (sharp features: the caller splits them
+// beforehand, split_long_edges with sharp_only_deg); feature_edges counts them.
 Result<Mesh> remesh_isotropic(const Mesh& mesh, double target_edge_length, int iterations,
-                              const std::string& source);
+                              const std::string& source, double feature_angle_deg = 0,
+                              size_t* feature_edges = nullptr);
 
 }  // namespace loom::bake::detail

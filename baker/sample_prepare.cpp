@@ -55,11 +55,15 @@
 #include <utility>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "baker/option_range.h"
 #include "baker/sample.h"
+#include "baker/sample_fidelity.h"
 #include "baker/sample_mesh_ops.h"
 #include "baker/sample_seams.h"
 #include "common/interrupt.h"
+#include "common/stats.h"
 
 namespace loom::bake {
 namespace {
@@ -69,6 +73,13 @@ constexpr float kHolePadding = 1e-4f;    // added on each side of a zero-thickne
 constexpr double kZContainSlack = 1e-6;  // z overrides may cut this much into the geometry
 constexpr int kRemeshIterations = 5;
 constexpr int kRemeshPasses = 3;
+// Edges whose faces' normals differ by more than this are feature edges the
+// remesher keeps (docs/design.md §5.1).
+constexpr double kFeatureAngleDeg = 40.0;
+// Larger than any edge: the Hausdorff distance of a split-only candidate from
+// its vertices alone (a split triangle lies in its parent, so its distance to
+// the reference is at most its vertices' distance to the parent's plane).
+constexpr double kSplitHausdorffSpacing = 1e9;
 
 // Checks indices, materials and coordinates; fills in a default material for
 // meshes built in code without one.
@@ -200,6 +211,30 @@ std::string describe_mismatch(const detail::SeamReport& s, double tolerance) {
                      axis, m, tolerance);
 }
 
+// Step 8: clamps to the prism, drops zero-area triangles and unused vertices;
+// returns how many triangles went.
+size_t finish(Sample& sample) {
+  Mesh& m = sample.mesh;
+  for (Vec3& p : m.positions) {
+    p.x = std::clamp(p.x, 0.0f, 1.0f);
+    p.y = std::clamp(p.y, 0.0f, 1.0f);
+    p.z = std::clamp(p.z, sample.z_min, sample.z_max);
+  }
+  size_t kept = 0, removed = 0;
+  for (size_t t = 0; t < m.triangle_count(); ++t) {
+    if (triangle_area(m, t) <= 0) {
+      ++removed;
+      continue;
+    }
+    std::copy_n(m.indices.begin() + 3 * t, 3, m.indices.begin() + 3 * kept);
+    m.face_materials[kept++] = m.face_materials[t];
+  }
+  m.indices.resize(3 * kept);
+  m.face_materials.resize(kept);
+  compact(m);
+  return removed;
+}
+
 // The target edge length of an equilateral mesh of `count` triangles over `area`.
 double edge_length_for(double area, int count) { return std::sqrt(4.0 * area / (std::sqrt(3.0) * count)); }
 
@@ -298,60 +333,161 @@ Result<Sample> prepare_sample(const Mesh& raw, const PrepareOptions& options, co
     sample.z_max += kHolePadding;
   }
 
-  // 7. Remesh.
+  // 7. Remesh, check, fall back (see the top of the file).
   const double tolerance = std::max(options.seam_tolerance, detail::kOnSide);
+  double fidelity_s = 0;
+  // The reference: the clipped, repaired sample as it is (what remesh = false bakes).
+  Sample reference;
+  reference.z_min = sample.z_min;
+  reference.z_max = sample.z_max;
+  reference.mesh = detail::refine_boundaries(clipped, tolerance, 0.0);
+  size_t removed_reference = finish(reference), removed_remesh = 0, removed_split = 0;
+  if (reference.mesh.triangle_count() == 0)
+    return error("{}: preparation left no triangles (the sample contains no triangles with area)", source);
+  const Timer reference_clock;
+  auto reference_transparency = measure_transparencies(reference);
+  if (!reference_transparency) return error("{}: {}", source, reference_transparency.message());
+  fidelity_s += reference_clock.seconds();
+  // spacing: the Hausdorff sampling (a split candidate needs its vertices only:
+  // its triangles lie in the reference's, see the top of the file).
+  const auto measure = [&](const Sample& candidate, double spacing, bool stop_at_bound) -> Result<Fidelity> {
+    const Timer clock;
+    auto f = measure_fidelity(reference, candidate, &*reference_transparency, spacing, {}, stop_at_bound);
+    fidelity_s += clock.seconds();
+    if (!f) return error("{}: {}", source, f.message());
+    return f;
+  };
+  // The reference against itself: the figures of "input".
+  Fidelity exact;
+  exact.area_before = exact.area_after = mesh_area(reference.mesh);
+  exact.transparency_before = exact.transparency_after = *reference_transparency;
+
   if (!options.remesh) {
-    sample.mesh = detail::refine_boundaries(clipped, tolerance, 0.0);
+    sample.mesh = std::move(reference.mesh);
+    rep.method = "input";
+    rep.fidelity = exact;
   } else {
     // Never coarser than the sample as modelled: coarsening thin strands (wicker,
     // wires) makes them ragged and changes their transparency.
     const int target = std::max(options.target_micro_patches, int(std::min<size_t>(clipped.triangle_count(), kMaxRemeshedMicroPatches)));
-    double edge = edge_length_for(total_area(clipped), target);
+    const double first_edge = edge_length_for(total_area(clipped), target);
+    double edge = first_edge;
     double best_error = std::numeric_limits<double>::infinity();
+    Sample remeshed_sample;
+    remeshed_sample.z_min = sample.z_min;
+    remeshed_sample.z_max = sample.z_max;
     for (int pass = 0; pass < kRemeshPasses; ++pass) {
       // A stop between passes (CGAL's remeshing itself cannot be interrupted).
       if (interrupted()) return interrupted_status();
-      const Mesh refined = detail::refine_boundaries(clipped, tolerance, edge);
-      auto remeshed = detail::remesh_isotropic(refined, edge, kRemeshIterations, source);
+      // Long feature edges are split first: the remesher protects them whole.
+      const Mesh refined = detail::split_long_edges(detail::refine_boundaries(clipped, tolerance, edge), edge,
+                                                    kMaxRemeshedMicroPatches, kFeatureAngleDeg);
+      size_t features = 0;
+      auto remeshed = detail::remesh_isotropic(refined, edge, kRemeshIterations, source, kFeatureAngleDeg, &features);
       if (!remeshed) return remeshed.status();
       const double ratio = double(remeshed->triangle_count()) / target;
       const double err = std::abs(std::log(std::max(ratio, 1e-9)));
       if (err < best_error) {
         best_error = err;
-        sample.mesh = std::move(remeshed).value();
+        remeshed_sample.mesh = std::move(remeshed).value();
+        rep.feature_edges = features;
       }
       if (ratio > 0.85 && ratio < 1.18) break;
       edge *= std::sqrt(std::clamp(ratio, 0.25, 4.0));
     }
-  }
-
-  // 8. Finish: inside the prism, no unused vertices, no zero-area triangles.
-  for (Vec3& p : sample.mesh.positions) {
-    p.x = std::clamp(p.x, 0.0f, 1.0f);
-    p.y = std::clamp(p.y, 0.0f, 1.0f);
-    p.z = std::clamp(p.z, sample.z_min, sample.z_max);
-  }
-  {
-    Mesh& m = sample.mesh;
-    size_t kept = 0;
-    for (size_t t = 0; t < m.triangle_count(); ++t) {
-      if (triangle_area(m, t) <= 0) {
-        ++rep.removed_degenerate;
-        continue;
+    if (interrupted()) return interrupted_status();
+    removed_remesh = finish(remeshed_sample);
+    std::string why;
+    if (remeshed_sample.mesh.triangle_count() > 0) {
+      auto f = measure(remeshed_sample, kHausdorffSpacing, true);
+      if (!f) return f.status();
+      rep.fidelity = *f;
+      if (f->within_bounds()) {
+        sample.mesh = std::move(remeshed_sample.mesh);
+        rep.method = "remesh";
+      } else {
+        why = "remeshing: " + f->violations();
       }
-      std::copy_n(m.indices.begin() + 3 * t, 3, m.indices.begin() + 3 * kept);
-      m.face_materials[kept++] = m.face_materials[t];
+    } else {
+      why = "remeshing left no triangles";
     }
-    m.indices.resize(3 * kept);
-    m.face_materials.resize(kept);
-    compact(m);
+    if (rep.method.empty()) {
+      // Split-only refinement toward the same count: exact but for float rounding.
+      Sample split;
+      split.z_min = sample.z_min;
+      split.z_max = sample.z_max;
+      split.mesh = detail::split_long_edges(detail::refine_boundaries(clipped, tolerance, first_edge), first_edge,
+                                            size_t(target));
+      removed_split = finish(split);
+      auto f = split.mesh.triangle_count() > 0 ? measure(split, kSplitHausdorffSpacing, false) : Result<Fidelity>(error("no triangles"));
+      if (f && f->within_bounds()) {
+        sample.mesh = std::move(split.mesh);
+        rep.method = "split";
+        rep.fidelity = *f;
+      } else {
+        if (!f && split.mesh.triangle_count() > 0) return f.status();
+        why += "; split-only refinement: " + (f ? f->violations() : std::string("left no triangles"));
+        sample.mesh = std::move(reference.mesh);
+        rep.method = "input";
+        rep.fidelity = exact;
+      }
+    }
+    if (!why.empty()) {
+      rep.fallback_reason = why;
+      rep.warnings.push_back(fmt::format("{}: remeshing would change the sample beyond the preparation bounds ({}); "
+                                         "prepared by {} instead",
+                                         source, why,
+                                         rep.method == "split" ? "split-only refinement (exact)"
+                                                               : "keeping the input triangles"));
+    }
   }
+  rep.fidelity_seconds = fidelity_s;
+  rep.removed_degenerate += rep.method == "remesh" ? removed_remesh : rep.method == "split" ? removed_split : removed_reference;
+
   if (sample.mesh.triangle_count() == 0)
     return error("{}: preparation left no triangles (the sample contains no triangles with area)", source);
   rep.micro_patches = sample.mesh.triangle_count();
   rep.mean_patch_area = total_area(sample.mesh) / double(rep.micro_patches);
   if (report) *report = std::move(rep);
   return sample;
+}
+
+nlohmann::json preparation_json(const PrepareReport& r) {
+  const Fidelity& f = r.fidelity;
+  nlohmann::json angles = nlohmann::json::array(), before = angles, after = angles, change = angles;
+  for (size_t i = 0; i < kFidelityAnglesDeg.size(); ++i) {
+    angles.push_back(kFidelityAnglesDeg[i]);
+    before.push_back(f.transparency_before[i]);
+    after.push_back(f.transparency_after[i]);
+    change.push_back(f.transparency_after[i] - f.transparency_before[i]);
+  }
+  return {{"method", r.method},
+          {"fallback_reason", r.fallback_reason.empty() ? nlohmann::json(nullptr) : nlohmann::json(r.fallback_reason)},
+          {"hausdorff", f.hausdorff},
+          {"area_change", f.area_change},
+          {"transparency", {{"angles_deg", angles}, {"before", before}, {"after", after}, {"change", change}}},
+          {"feature_edges", r.feature_edges},
+          {"bounds",
+           {{"hausdorff", kMaxPrepareHausdorff},
+            {"area_change", kMaxPrepareAreaChange},
+            {"transparency_change", kMaxPrepareTransparencyChange}}}};
+}
+
+nlohmann::json preparation_stats(const PrepareReport& r) {
+  const Fidelity& f = r.fidelity;
+  nlohmann::json j = {{"prepare/method", r.method},
+                      {"prepare/fallback_reason", r.fallback_reason},
+                      {"prepare/hausdorff", f.hausdorff},
+                      {"prepare/area_change", f.area_change},
+                      {"prepare/feature_edges", r.feature_edges},
+                      {"time/prepare_fidelity_s", r.fidelity_seconds}};
+  for (size_t i = 0; i < kFidelityAnglesDeg.size(); ++i) {
+    const int deg = static_cast<int>(std::lround(kFidelityAnglesDeg[i]));
+    j[fmt::format("prepare/transparency_before_{}", deg)] = f.transparency_before[i];
+    j[fmt::format("prepare/transparency_after_{}", deg)] = f.transparency_after[i];
+    j[fmt::format("prepare/transparency_change_{}", deg)] = f.transparency_after[i] - f.transparency_before[i];
+  }
+  return j;
 }
 
 }  // namespace loom::bake

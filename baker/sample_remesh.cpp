@@ -34,6 +34,7 @@
 #include <CGAL/AABB_face_graph_triangle_primitive.h>
 #include <CGAL/AABB_traits.h>
 #include <CGAL/AABB_tree.h>
+#include <CGAL/Polygon_mesh_processing/detect_features.h>
 #include <CGAL/Polygon_mesh_processing/remesh.h>
 
 #include "baker/sample_cgal_mesh.h"
@@ -298,7 +299,7 @@ size_t simplify_boundaries(CgalMesh& m, double max_edge, double max_deviation) {
 }  // namespace
 
 Result<Mesh> remesh_isotropic(const Mesh& mesh, double target_edge_length, int iterations,
-                              const std::string& source) {
+                              const std::string& source, double feature_angle_deg, size_t* feature_edges) {
   if (!(target_edge_length > 0) || iterations < 1)
     return error("{}: remeshing needs a positive edge length and iteration count (got {} and {})", source,
                  target_edge_length, iterations);
@@ -317,6 +318,22 @@ Result<Mesh> remesh_isotropic(const Mesh& mesh, double target_edge_length, int i
     constrained[e] = m.mesh.is_border(h) || m.mesh.is_border(o) ||
                      m.material[m.mesh.face(h)] != m.material[m.mesh.face(o)];
   }
+  size_t features = 0;
+  if (feature_angle_deg > 0) {
+    try {
+      auto sharp = m.mesh.add_property_map<Edge, bool>("e:loom_sharp", false).first;
+      PMP::detect_sharp_edges(m.mesh, feature_angle_deg, sharp);
+      for (const Edge e : m.mesh.edges())
+        if (sharp[e] && !constrained[e]) {
+          constrained[e] = true;
+          ++features;
+        }
+      m.mesh.remove_property_map(sharp);
+    } catch (const std::exception& e) {
+      return error("{}: detecting the sample's feature edges failed in CGAL: {}", source, e.what());
+    }
+  }
+  if (feature_edges) *feature_edges = features;
   try {
     const SurfaceProjector project(m, mesh.materials.size());
     const auto project_vertex = [&](VertexIndex v) {

@@ -47,4 +47,17 @@ SeamReport measure_seams(const Mesh& mesh);
 // points, otherwise from their centroid. Materials are kept.
 Mesh refine_boundaries(const Mesh& mesh, double seam_tolerance, double max_edge_length);
 
+// Split-only refinement (sample_split.cpp): bisects edges shared by exactly two
+// triangles that are longer than `max_edge_length`, longest first (so each
+// split edge is the longest of both its triangles: longest-edge bisection,
+// which keeps the smallest angle above half the input's), until none is left
+// or the next split would exceed `max_triangles`. Boundary edges, non-manifold
+// edges and edges lying in a tile side are never split (refine_boundaries
+// handles the boundary, identically on both sides of a seam). New vertices are
+// edge midpoints and new triangles lie in their parent's plane: the surface is
+// unchanged. With sharp_only_deg > 0, only edges whose triangles' normals
+// differ by more than that angle (feature edges) are split (ahead of
+// remeshing with those edges protected). Materials are kept.
+Mesh split_long_edges(const Mesh& mesh, double max_edge_length, size_t max_triangles, double sharp_only_deg = 0);
+
 }  // namespace loom::bake::detail

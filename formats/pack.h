@@ -380,9 +380,11 @@ class PackReader {
 
 // Several lines: file, version, bins, levels and cells per level, tile z range,
 // micro-geometry counts, each blob (dtype, shape, bytes), bytes per table kind,
-// and the metadata's error summary.
+// the metadata's error summary and, when the baker recorded it, its
+// "preparation" fidelity (method, fallback, Hausdorff distance, area change,
+// transparency before and after).
 std::string describe(const PackReader& pack);
-// The same as JSON (include <nlohmann/json.hpp> to use the value).
+// The same as JSON (with "preparation": the metadata's object, or null) (include <nlohmann/json.hpp> to use the value).
 nlohmann::json describe_json(const PackReader& pack);
 
 }  // namespace loom

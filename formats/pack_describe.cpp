@@ -79,6 +79,30 @@ std::string describe(const PackReader& pack) {
   } else {
     line("error summary", "none recorded");
   }
+  // The baker's preparation fidelity (docs/design.md §5.1), when recorded.
+  if (metadata.is_object() && metadata.contains("preparation") && metadata["preparation"].is_object()) {
+    const nlohmann::json& p = metadata["preparation"];
+    const auto number = [&p](const char* key) {
+      return p.contains(key) && p[key].is_number() ? fmt::format("{:.3g}", p[key].get<double>()) : std::string("?");
+    };
+    out += "preparation\n";
+    out += fmt::format("  method: {}\n", p.value("method", std::string("?")));
+    if (p.contains("fallback_reason") && p["fallback_reason"].is_string())
+      out += fmt::format("  fallback: {}\n", p["fallback_reason"].get<std::string>());
+    out += fmt::format("  hausdorff: {} tile\n", number("hausdorff"));
+    if (p.contains("area_change") && p["area_change"].is_number())
+      out += fmt::format("  area change: {:+.3g}%\n", 100 * p["area_change"].get<double>());
+    const nlohmann::json t = p.value("transparency", nlohmann::json::object());
+    if (t.is_object() && t.contains("angles_deg") && t.contains("before") && t.contains("after") &&
+        t["angles_deg"].is_array() && t["before"].is_array() && t["after"].is_array()) {
+      for (size_t i = 0; i < t["angles_deg"].size() && i < t["before"].size() && i < t["after"].size(); ++i) {
+        const nlohmann::json &a = t["angles_deg"][i], &b = t["before"][i], &c = t["after"][i];
+        if (!a.is_number() || !b.is_number() || !c.is_number()) continue;
+        out += fmt::format("  transparency at {} deg: {:.4f} -> {:.4f} ({:+.4f})\n", a.get<double>(),
+                           b.get<double>(), c.get<double>(), c.get<double>() - b.get<double>());
+      }
+    }
+  }
   return out;
 }
 
@@ -125,6 +149,8 @@ nlohmann::json describe_json(const PackReader& pack) {
   j["error_summary"] = metadata.is_object() && metadata.contains("error_summary")
                            ? metadata["error_summary"]
                            : nlohmann::json(nullptr);
+  j["preparation"] = metadata.is_object() && metadata.contains("preparation") ? metadata["preparation"]
+                                                                               : nlohmann::json(nullptr);
   return j;
 }
 
