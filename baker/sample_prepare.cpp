@@ -80,6 +80,8 @@ constexpr double kFeatureAngleDeg = 40.0;
 // its vertices alone (a split triangle lies in its parent, so its distance to
 // the reference is at most its vertices' distance to the parent's plane).
 constexpr double kSplitHausdorffSpacing = 1e9;
+// Protected strips narrower than this many target edges are not remeshed.
+constexpr double kNarrowFraction = 2.0;
 
 // Checks indices, materials and coordinates; fills in a default material for
 // meshes built in code without one.
@@ -376,7 +378,15 @@ Result<Sample> prepare_sample(const Mesh& raw, const PrepareOptions& options, co
     Sample remeshed_sample;
     remeshed_sample.z_min = sample.z_min;
     remeshed_sample.z_max = sample.z_max;
-    for (int pass = 0; pass < kRemeshPasses; ++pass) {
+    std::string why;
+    // Strips narrower than kNarrowFraction target edges between protected
+    // lines: straight to split-only refinement (see sample_seams.h).
+    const double narrowest = detail::narrowest_protected_triangle(clipped, kFeatureAngleDeg);
+    if (narrowest < kNarrowFraction * edge)
+      why = fmt::format("remeshing: a strip between feature edges is {:.3g} tile wide, under {} of the target edge "
+                        "length {:.3g}",
+                        narrowest, kNarrowFraction, edge);
+    for (int pass = 0; pass < kRemeshPasses && why.empty(); ++pass) {
       // A stop between passes (CGAL's remeshing itself cannot be interrupted).
       if (interrupted()) return interrupted_status();
       // Long feature edges are split first: the remesher protects them whole.
@@ -397,8 +407,9 @@ Result<Sample> prepare_sample(const Mesh& raw, const PrepareOptions& options, co
     }
     if (interrupted()) return interrupted_status();
     removed_remesh = finish(remeshed_sample);
-    std::string why;
-    if (remeshed_sample.mesh.triangle_count() > 0) {
+    if (!why.empty()) {
+      // Not remeshed: narrow features.
+    } else if (remeshed_sample.mesh.triangle_count() > 0) {
       auto f = measure(remeshed_sample, kHausdorffSpacing, true);
       if (!f) return f.status();
       rep.fidelity = *f;

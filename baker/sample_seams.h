@@ -60,4 +60,13 @@ Mesh refine_boundaries(const Mesh& mesh, double seam_tolerance, double max_edge_
 // remeshing with those edges protected). Materials are kept.
 Mesh split_long_edges(const Mesh& mesh, double max_edge_length, size_t max_triangles, double sharp_only_deg = 0);
 
+// The smallest altitude of a triangle whose three vertices all lie on edges the
+// remesher protects (boundary, material border, or feature edges: normals
+// differing by more than feature_angle_deg); infinite when there is none. A
+// strip narrower than the target edge between protected lines (a thin slat's
+// face, a thin strand's flank) cannot be remeshed isotropically: CGAL's
+// remesher then spends its time on collapses it may not make (minutes) and
+// rounds what it can.
+double narrowest_protected_triangle(const Mesh& mesh, double feature_angle_deg);
+
 }  // namespace loom::bake::detail

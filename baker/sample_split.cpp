@@ -7,6 +7,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <queue>
 #include <unordered_map>
 #include <utility>
@@ -130,6 +131,43 @@ Mesh split_long_edges(const Mesh& mesh, double max_edge_length, size_t max_trian
     for (const uint32_t r : apex) consider(edge_key(m, r), false);
   }
   return out;
+}
+
+double narrowest_protected_triangle(const Mesh& mesh, double feature_angle_deg) {
+  const auto& pos = mesh.positions;
+  const auto& idx = mesh.indices;
+  std::unordered_map<uint64_t, EdgeFaces> edges;
+  edges.reserve(idx.size() * 2);
+  for (uint32_t f = 0; f < mesh.triangle_count(); ++f)
+    for (size_t k = 0; k < 3; ++k) edges[edge_key(idx[3 * f + k], idx[3 * f + (k + 1) % 3])].add(f);
+  const auto normal = [&](uint32_t f) {
+    const Vec3 a = pos[idx[3 * size_t(f)]], b = pos[idx[3 * size_t(f) + 1]], c = pos[idx[3 * size_t(f) + 2]];
+    const double ux = double(b.x) - double(a.x), uy = double(b.y) - double(a.y), uz = double(b.z) - double(a.z);
+    const double vx = double(c.x) - double(a.x), vy = double(c.y) - double(a.y), vz = double(c.z) - double(a.z);
+    return std::array<double, 3>{uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx};
+  };
+  const double cos_sharp = std::cos(feature_angle_deg * 3.14159265358979323846 / 180.0);
+  std::vector<uint8_t> fixed(pos.size(), 0);
+  for (const auto& [key, e] : edges) {
+    bool protect = e.count != 2 || mesh.face_materials[e.face[0]] != mesh.face_materials[e.face[1]];
+    if (!protect) {
+      const auto n0 = normal(e.face[0]), n1 = normal(e.face[1]);
+      const double l = std::sqrt((n0[0] * n0[0] + n0[1] * n0[1] + n0[2] * n0[2]) *
+                                 (n1[0] * n1[0] + n1[1] * n1[1] + n1[2] * n1[2]));
+      protect = l > 0 && (n0[0] * n1[0] + n0[1] * n1[1] + n0[2] * n1[2]) / l < cos_sharp;
+    }
+    if (protect) fixed[key >> 32] = fixed[key & 0xffffffffu] = 1;
+  }
+  double narrowest = std::numeric_limits<double>::infinity();
+  for (size_t f = 0; f < mesh.triangle_count(); ++f) {
+    const uint32_t a = idx[3 * f], b = idx[3 * f + 1], c = idx[3 * f + 2];
+    if (!(fixed[a] && fixed[b] && fixed[c])) continue;
+    const auto n = normal(uint32_t(f));
+    const double twice_area = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+    const double longest = std::sqrt(std::max({length2(pos[a], pos[b]), length2(pos[b], pos[c]), length2(pos[c], pos[a])}));
+    if (longest > 0) narrowest = std::min(narrowest, twice_area / longest);
+  }
+  return narrowest;
 }
 
 }  // namespace loom::bake::detail
