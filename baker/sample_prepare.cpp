@@ -9,8 +9,13 @@
 //                 (y likewise): report.max_seam_mismatch
 //   6. slab       [z_min, z_max] from the geometry or the options
 //   7. remesh     conform the seams, split long constrained edges, remesh
-//                 isotropically to ~target_micro_patches triangles     (CGAL)
-//   8. finish     clamp to the prism, report
+//                 isotropically to ~target_micro_patches triangles with
+//                 feature edges protected                           (CGAL),
+//      check      against the unremeshed sample: Hausdorff distance,
+//                 area, transparency at 0/45/70 deg    (sample_fidelity.cpp)
+//      fall back  to split-only refinement, then to the input triangles
+//   8. finish     clamp to the prism, report (each candidate is finished
+//                 before it is checked: what is checked is what is baked)
 //
 // Decisions (what the issue left open):
 // - Open samples. The baker refuses an empty sample, a non-periodic one (seams
@@ -42,9 +47,25 @@
 //   runs of short ones (a fine mesh's cut) are coarsened, within 5% of an edge
 //   length of the original polyline. The target edge length comes from the
 //   area; up to two corrective passes bring the count within ~20% of the
-//   target. Sharp creases that are not material borders are not constrained:
-//   the remesher projects onto the input surface, so they round off by about
-//   an edge's chordal error.
+//   target.
+// - Preservation (issue 14, docs/design.md §5.1 and §8.1). The unprotected
+//   remesher moved thin features (the wicker read 30% more transparent at
+//   normal incidence, the grid 4% more at 70 deg, the brick lost 4% of its
+//   area). Now edges whose faces' normals differ by more than 40 deg are
+//   protected like borders (split first to the target length), and the
+//   result is checked against the clipped, repaired, unremeshed sample:
+//   Hausdorff distance <= 1e-3 tile, |area change| <= 0.5%, |transparency
+//   change| <= 0.003 at 0, 45 and 70 deg with the same rays on both. Beyond a
+//   bound, preparation falls back to split-only refinement (edge midpoints
+//   only: the input surface exactly), then to the input triangles, with a
+//   warning; report.method and report.fallback_reason say which and why.
+//   Remeshing is not tried at all when a triangle spanning protected lines is
+//   narrower than kNarrowFraction target edges (thin slats took CGAL 10-100 s
+//   and such strips cannot be remeshed at that edge length anyway).
+//   The checks cost little: the transparency is 3 x 8 x 64 x 64 rays per
+//   mesh; the Hausdorff sampling stops at the bound for a rejected remesh and
+//   uses the vertices alone for a split candidate (whose triangles lie in
+//   their parents' planes).
 #include <algorithm>
 #include <cmath>
 #include <cstdint>

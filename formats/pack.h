@@ -384,7 +384,8 @@ class PackReader {
 // "preparation" fidelity (method, fallback, Hausdorff distance, area change,
 // transparency before and after).
 std::string describe(const PackReader& pack);
-// The same as JSON (with "preparation": the metadata's object, or null) (include <nlohmann/json.hpp> to use the value).
+// The same as JSON, with "preparation": the metadata's object or null (include
+// <nlohmann/json.hpp> to use the value).
 nlohmann::json describe_json(const PackReader& pack);
 
 }  // namespace loom
