@@ -182,7 +182,8 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   stats.set("prepare/max_seam_mismatch", prep.max_seam_mismatch);
   stats.set("prepare/mean_patch_area", prep.mean_patch_area);
   stats.set("prepare/warnings", prep.warnings);
-  for (const auto& [key, value] : preparation_stats(prep).items()) stats.set(key, value);
+  const nlohmann::json prep_stats = preparation_stats(prep);
+  for (const auto& [key, value] : prep_stats.items()) stats.set(key, value);
   stats.set("sample/z_min", sample.z_min);
   stats.set("sample/z_max", sample.z_max);
 
