@@ -428,7 +428,8 @@ Result<Sample> prepare_sample(const Mesh& raw, const PrepareOptions& options, co
     }
     if (interrupted()) return interrupted_status();
     removed_remesh = finish(remeshed_sample);
-    if (!why.empty()) {
+    const bool narrow = !why.empty();
+    if (narrow) {
       // Not remeshed: narrow features.
     } else if (remeshed_sample.mesh.triangle_count() > 0) {
       auto f = measure(remeshed_sample, kHausdorffSpacing, true);
@@ -464,8 +465,12 @@ Result<Sample> prepare_sample(const Mesh& raw, const PrepareOptions& options, co
         rep.fidelity = exact;
       }
     }
-    if (!why.empty()) {
-      rep.fallback_reason = why;
+    // A sample too narrow to remesh (decided before trying) is prepared by
+    // split-only refinement by design: reported as the method and its reason,
+    // not as a warning. A remesh that was tried and missed the bounds, or a
+    // fall back to the input triangles, is a warning.
+    if (!why.empty()) rep.fallback_reason = why;
+    if (!why.empty() && (!narrow || rep.method == "input")) {
       rep.warnings.push_back(fmt::format("{}: remeshing would change the sample beyond the preparation bounds ({}); "
                                          "prepared by {} instead",
                                          source, why,

@@ -95,8 +95,8 @@ Mesh tube(int sides, float r) {
   Mesh m;
   for (int k = 0; k < sides; ++k) {
     const double a0 = 2 * std::numbers::pi * k / sides, a1 = 2 * std::numbers::pi * (k + 1) / sides;
-    const auto x = [&](double a) { return float(0.5 + r * std::cos(a)); };
-    const auto z = [&](double a) { return float(r + r * std::sin(a)); };
+    const auto x = [&](double a) { return float(0.5 + double(r) * std::cos(a)); };
+    const auto z = [&](double a) { return float(double(r) + double(r) * std::sin(a)); };
     add_quad(m, {x(a0), 0, z(a0)}, {x(a1), 0, z(a1)}, {x(a1), 1, z(a1)}, {x(a0), 1, z(a0)});
   }
   return with_material(m);
@@ -211,7 +211,7 @@ TEST(SampleFidelity, SlatsKeepTheirExactTransparency) {
 
 // A 16-sided tube of radius 0.004 at a target of 256 micro-patches: the target
 // edge (~0.017) is four times the tube's diameter, so isotropic remeshing
-// cannot keep it (it flattens the tube); preparation splits instead, and says so.
+// cannot keep it (it would flatten the tube); preparation splits instead, and says so.
 TEST(SampleFidelity, UnpreservableSampleFallsBackToSplitting) {
   const Mesh raw = tube(16, 0.004f);
   PrepareOptions options;
@@ -221,8 +221,10 @@ TEST(SampleFidelity, UnpreservableSampleFallsBackToSplitting) {
   ASSERT_TRUE(prepared.is_ok()) << prepared.message();
   EXPECT_EQ(report.method, "split");
   EXPECT_NE(report.fallback_reason.find("remeshing:"), std::string::npos) << report.fallback_reason;
-  ASSERT_EQ(report.warnings.size(), 1u);
-  EXPECT_NE(report.warnings[0].find("split-only"), std::string::npos) << report.warnings[0];
+  // Too narrow to remesh is decided before trying: the method and its reason
+  // say so (pack metadata, --stats, loom-pack info); it is not a warning.
+  EXPECT_NE(report.fallback_reason.find("strip"), std::string::npos) << report.fallback_reason;
+  EXPECT_TRUE(report.warnings.empty()) << report.warnings[0];
   // Split-only is the input surface: exact to float rounding, and refined.
   EXPECT_LE(report.fidelity.hausdorff, 1e-6);
   EXPECT_LE(std::abs(report.fidelity.area_change), 1e-6);
