@@ -39,10 +39,10 @@ struct BakeOptions {
   // finest row (cell, incident bin) and walks per surface point and side;
   // replicas until the per-entry errors meet target_error, within
   // [min_replicas, max_replicas] and max_seconds (0: no limit).
-  int samples = 64;
+  int samples = 256;
   int walks = 16;
   int min_replicas = 16;
-  int max_replicas = 64;
+  int max_replicas = 256;
   double target_error = 0.01;
   double max_seconds = 0;
   int bounces = 16;            // most interactions per path

@@ -282,12 +282,28 @@ Vec3 sample_bin_cosine(const HemisphereBins& bins, int bin, Side side, double u1
 
 namespace {
 
-// One replica's accumulators, per worker thread (summed, in integers, at its end).
+// Light landing on a surface point from one sphere bin, counted for one cell
+// and one side of the face: the sum of its escape rays' entry weights, and of
+// weight * own (for pairing each ray with the bin's other ones).
+struct Entry {
+  int cell, bin, sigma;
+  double w, w_own;
+};
+
+// One replica's accumulators, per worker thread (summed, in integers, at its
+// end), and a point's scratch space (reused: no allocation per point).
 struct Accumulator {
+  std::vector<float> dsum, m, response;
+  std::vector<Entry> entries;
   std::vector<int64_t> table;         // GonioWork::sum's layout, fixed point
+  std::vector<int64_t> row_weight;    // [cell][incident sphere bin]: landing weight W, fixed point
   std::array<int64_t, 4> absorbed{};  // [incident side][lost, truncated], fixed point
   uint64_t queries = 0, lost = 0, truncated = 0;
 };
+
+// A square coordinate of a bin kept off its edges, where the outermost bins
+// reach the horizon (z = 0).
+float inside_bin(float u) { return std::clamp(u, 0x1p-25f, 1.0f - 0x1p-24f); }
 
 // Random streams: surface point k of replica g, and transparency row r of replica g.
 uint64_t point_stream(uint32_t replica, uint64_t k) { return (uint64_t(replica) << 44) + k; }
@@ -314,8 +330,10 @@ class Goniophotometer {
                  c = mesh.positions[mesh.indices[3 * t + 2]];
       const Vec3 n = cross(b - a, c - a);
       const float twice = length(n);
-      // Degenerate and black triangles get no points: they scatter nothing.
-      const bool usable = twice > 0 && std::isfinite(twice) && !scatter_[t].black;
+      // Degenerate triangles get no points (no light lands there); black ones
+      // do: light lands on them (it counts in the row's landing weight) and
+      // scatters nothing.
+      const bool usable = twice > 0 && std::isfinite(twice);
       area += usable ? 0.5 * double(twice) : 0.0;
       area_cdf_[t] = area;
       normals_[t] = usable ? n / twice : Vec3(0, 0, 1);
@@ -325,6 +343,17 @@ class Goniophotometer {
     proj_.resize(size_t(sphere_bins_));
     for (int b = 0; b < sphere_bins_; ++b) proj_[size_t(b)] = bins_.proj_solid_angle(b % bin_count_);
     solid_angle_ = bins_.solid_angle();
+    // Largest cos theta in each bin: 1 - max(a^2, b^2) at the square point nearest the centre.
+    const int n = options.bins_per_axis;
+    z_max_.resize(size_t(bin_count_));
+    for (int bin = 0; bin < bin_count_; ++bin) {
+      const auto nearest = [n](int k) {
+        const double lo = 2.0 * k / n - 1, hi = 2.0 * (k + 1) / n - 1;
+        return lo <= 0 && hi >= 0 ? 0.0 : std::min(std::fabs(lo), std::fabs(hi));
+      };
+      const double a = nearest(bin % n), b = nearest(bin / n);
+      z_max_[size_t(bin)] = float(1 - std::max(a * a, b * b));
+    }
   }
 
   int sphere_bins() const { return sphere_bins_; }
@@ -365,6 +394,7 @@ class Goniophotometer {
   std::vector<double> proj_;      // projected solid angle of each sphere bin
   double area_ = 0;
   double solid_angle_ = 0;  // of every bin
+  std::vector<float> z_max_;  // per bin: its largest cos theta
   uint64_t points_ = 0;     // per replica
 };
 
@@ -449,21 +479,17 @@ void Goniophotometer::trace_point(uint32_t replica, uint64_t k, Accumulator& acc
   // weight in both (bounded: a density proportional to |w.z| would make it
   // |n.w| / |w.z|, of infinite variance at the horizon).
   constexpr int R = kGonioRaysPerBin;
-  std::vector<float> dsum(size_t(2 * sb), 0.0f);  // [sigma][sphere bin]: sum of own over escaping rays
-  struct Entry {
-    int cell, bin, sigma;
-    double w, w_own;  // sum of the rays' entry weights, and of weight * own
-  };
-  std::vector<Entry> entries;
-  entries.reserve(size_t(sb) * R);
+  std::vector<float>& dsum = acc.dsum;  // [sigma][sphere bin]: sum of own over escaping rays
+  dsum.assign(size_t(2 * sb), 0.0f);
+  std::vector<Entry>& entries = acc.entries;
+  entries.clear();
   // Entry weight per unit own: the point's area share over the cell's area and R.
   const double w_unit = area_ / double(points_) * double(cells_) / double(R);
   for (int bin = 0; bin < sb; ++bin) {
     const Side h = bin < bin_count_ ? Side::kFront : Side::kBack;
     for (int r = 0; r < R; ++r) {
-      // Uniform inside the bin (kept off its edges, where the outermost bins reach the horizon).
-      const float u1 = std::clamp(rng.uniform(), 0x1p-25f, 1.0f - 0x1p-24f);
-      const float u2 = std::clamp(rng.uniform(), 0x1p-25f, 1.0f - 0x1p-24f);
+      // Uniform inside the bin.
+      const float u1 = inside_bin(rng.uniform()), u2 = inside_bin(rng.uniform());
       const Vec3 w = bins_.direction(bin % bin_count_, h, u1, u2);
       const float cos_n = dot(n, w);
       const PeriodicHit hit = scene_.trace(x + n * (cos_n >= 0 ? epsilon : -epsilon), w);
@@ -493,8 +519,9 @@ void Goniophotometer::trace_point(uint32_t replica, uint64_t k, Accumulator& acc
   const bool transmits = s.p_reflect < 1;
   const bool reflects = s.p_reflect > 0;
   for (size_t sigma = 0; sigma < 2; ++sigma)
-    needed[sigma] = (lit[sigma] && reflects) || (lit[1 - sigma] && transmits);
-  std::vector<float> m(size_t(2 * sb * 3), 0.0f);  // [sigma][sphere bin][channel]
+    needed[sigma] = !s.black && ((lit[sigma] && reflects) || (lit[1 - sigma] && transmits));
+  std::vector<float>& m = acc.m;  // [sigma][sphere bin][channel]
+  m.assign(size_t(2 * sb * 3), 0.0f);
   std::array<double, 2> lost_e{}, truncated_e{};   // per sigma, per unit emission
   const int q_walks = options_.walks;
   const int strata = static_cast<int>(std::sqrt(double(q_walks)));
@@ -528,7 +555,8 @@ void Goniophotometer::trace_point(uint32_t replica, uint64_t k, Accumulator& acc
   // 3. The point's response per light side: energy leaving into each exit
   // sphere bin per unit energy landing, over the bin's projected solid angle.
   const Rgb rho = s.rho, tau = s.tau;
-  std::vector<float> response(size_t(2 * sb * 3), 0.0f);  // [sigma][exit sphere bin][channel]
+  std::vector<float>& response = acc.response;  // [sigma][exit sphere bin][channel]
+  response.assign(size_t(2 * sb * 3), 0.0f);
   const double inv_pi_r = double(kInvPi) / double(R);
   for (size_t sigma = 0; sigma < 2; ++sigma) {
     if (!lit[sigma]) continue;
@@ -549,6 +577,8 @@ void Goniophotometer::trace_point(uint32_t replica, uint64_t k, Accumulator& acc
   // of bin i (so no ray is its own light and exit: unbiased).
   const double loo = double(kInvPi) / double(R - 1);
   for (const Entry& e : entries) {
+    acc.row_weight[size_t(e.cell) * size_t(sb) + size_t(e.bin)] += to_fixed(e.w);
+    if (s.black) continue;  // it lands, and scatters nothing
     const size_t sigma = size_t(e.sigma), other = 1 - sigma;
     const float* resp = response.data() + sigma * size_t(sb) * 3;
     int64_t* row = acc.table.data() + (size_t(e.cell) * size_t(sb) + size_t(e.bin)) * size_t(sb) * 3;
@@ -609,7 +639,16 @@ double Goniophotometer::trace_transparency(uint32_t replica, size_t row, Accumul
       dv = rng.uniform_double();
     }
     const double px = (cell_u + su) * inv_cells, py = (cell_v + sv) * inv_cells;
-    const Vec3 toward_light = sample_bin_cosine(bins_, in_bin, side, du, dv);
+    // Cosine-weighted inside the bin by rejection (cos theta is the equal-area
+    // square's 1 - max(a^2, b^2), so a uniform proposal is kept with
+    // probability |z| / its largest value in the bin): the first proposal is
+    // the stratified one, any further ones uniform. Each ray's stratum is a
+    // random one of the m x m, so its first proposal is uniform over the bin
+    // and the accepted direction has exactly the cosine density (inverting
+    // the bin's map, sample_bin_cosine, costs as much as the ray).
+    Vec3 toward_light = bins_.direction(in_bin, side, inside_bin(float(du)), inside_bin(float(dv)));
+    while (rng.uniform() * z_max_[size_t(in_bin)] > std::fabs(toward_light.z))
+      toward_light = bins_.direction(in_bin, side, inside_bin(rng.uniform()), inside_bin(rng.uniform()));
     LOOM_CHECK(toward_light.z != 0.0f);
     const double run = double(z_start) / double(toward_light.z);
     const Vec3 origin(static_cast<float>(wrap01(px + double(toward_light.x) * run)),
@@ -691,21 +730,60 @@ GonioWork GonioWork::empty_for(const GonioOptions& options) {
   work.cells = uint64_t(1) << (2 * (std::max(options.levels, 1) - 1));
   work.bins = options.bins_per_axis * options.bins_per_axis;
   const size_t sb = 2 * size_t(work.bins);
-  work.sum.assign(work.cells * sb * sb * 3, 0.0);
-  work.sum_sq.assign(work.sum.size(), 0.0);
-  work.transparency_sum.assign(work.cells * sb, 0.0);
-  work.transparency_sum_sq.assign(work.transparency_sum.size(), 0.0);
-  work.albedo_sum.assign(work.cells * sb * 2 * 3, 0.0);
-  work.albedo_sum_sq.assign(work.albedo_sum.size(), 0.0);
+  for (std::vector<double>* v : {&work.sum, &work.sum_sq, &work.sum_nw}) v->assign(work.cells * sb * sb * 3, 0.0);
+  for (std::vector<double>* v :
+       {&work.weight_sum, &work.weight_sum_sq, &work.transparency_sum, &work.transparency_sum_sq})
+    v->assign(work.cells * sb, 0.0);
+  for (std::vector<double>* v : {&work.albedo_sum, &work.albedo_sum_sq, &work.albedo_sum_aw})
+    v->assign(work.cells * sb * 2 * 3, 0.0);
   return work;
 }
 
 namespace {
 
+// An entry's estimate and standard error from the replicas' sums (docs/design.md
+// §5.3): N (1 - T) / W, the raw estimate normalized by the row's landing
+// weight W to the landing energy 1 - T, pooled over the replicas (a ratio of
+// means: its bias is O(1/(G n)), far below the error), with the delta
+// method's standard error. N and W come from the same points (their
+// covariance counts), T from other rays (independent).
+struct Estimate {
+  double value = 0, se = 0;
+};
+Estimate normalized(double n1, double n2, double nw, double w1, double w2, double t1, double t2, int g) {
+  if (g < 1 || !(w1 > 0)) return {};
+  const double gd = g;
+  const double n = n1 / gd, w = w1 / gd, t = t1 / gd;
+  const double land = std::max(0.0, 1 - t), r = n / w;
+  Estimate e;
+  e.value = r * land;
+  if (g < 2) return e;
+  const double dof = gd * (gd - 1);
+  const double var_n = std::max(0.0, n2 - n1 * n1 / gd) / dof;
+  const double var_w = std::max(0.0, w2 - w1 * w1 / gd) / dof;
+  const double cov = (nw - n1 * w1 / gd) / dof;
+  const double var_t = std::max(0.0, t2 - t1 * t1 / gd) / dof;
+  const double var = (land / w) * (land / w) * (var_n + r * r * var_w - 2 * r * cov) + r * r * var_t;
+  e.se = std::sqrt(std::max(0.0, var));
+  return e;
+}
+Estimate entry_estimate(const GonioWork& w, size_t e, size_t row) {
+  return normalized(w.sum[e], w.sum_sq[e], w.sum_nw[e], w.weight_sum[row], w.weight_sum_sq[row],
+                    w.transparency_sum[row], w.transparency_sum_sq[row], int(w.replicas_done));
+}
+Estimate albedo_estimate(const GonioWork& w, size_t a, size_t row) {
+  return normalized(w.albedo_sum[a], w.albedo_sum_sq[a], w.albedo_sum_aw[a], w.weight_sum[row],
+                    w.weight_sum_sq[row], w.transparency_sum[row], w.transparency_sum_sq[row],
+                    int(w.replicas_done));
+}
+
 // The per-entry errors of the work's replicas, per table (docs/design.md §5);
 // fills the standard errors when `tables` keeps them.
 struct ErrorReport {
   std::array<TableErrors, 6> tables;  // brdf_front, btdf_front, brdf_back, btdf_back, transparency_front, _back
+  // Per table, the mean energy it carries: the mean directional albedo of a
+  // BRDF or BTDF table, the mean transparency (over cells, bins and channels).
+  std::array<double, 6> energy{};
   std::array<TableErrors, 4> albedo;  // albedo_front, transmitted_albedo_front, albedo_back, transmitted_albedo_back
 };
 constexpr const char* kTableName[6] = {"brdf_front",   "btdf_front",         "brdf_back",
@@ -715,6 +793,7 @@ constexpr const char* kAlbedoName[4] = {"albedo_front", "transmitted_albedo_fron
 
 ErrorReport error_report(const GonioWork& w, const HemisphereBins& bins, BsdfTables* keep) {
   ErrorReport report;
+  std::vector<Estimate> estimates;
   const int g = int(w.replicas_done);
   const size_t b = size_t(w.bins), sb = 2 * b;
   const double gd = g;
@@ -726,14 +805,18 @@ ErrorReport error_report(const GonioWork& w, const HemisphereBins& bins, BsdfTab
           // Table index: brdf when exiting on the incident side.
           const size_t table = in_side * 2 + (out_side == in_side ? 0 : 1);
           TableErrors& errors = report.tables[table];
+          const size_t row = cell * sb + in;
           std::array<double, 3> row_mean{};
+          estimates.resize(b * 3);
           for (size_t o = 0; o < b; ++o)
-            for (size_t c = 0; c < 3; ++c)
-              row_mean[c] += w.sum[((cell * sb + in) * sb + out_side * b + o) * 3 + c] / gd / double(b);
+            for (size_t c = 0; c < 3; ++c) {
+              estimates[o * 3 + c] = entry_estimate(w, (row * sb + out_side * b + o) * 3 + c, row);
+              row_mean[c] += estimates[o * 3 + c].value / double(b);
+            }
           for (size_t o = 0; o < b; ++o) {
             for (size_t c = 0; c < 3; ++c) {
-              const size_t e = ((cell * sb + in) * sb + out_side * b + o) * 3 + c;
-              const double value = w.sum[e] / gd, se = replica_se(w.sum[e], w.sum_sq[e], g);
+              const auto [value, se] = estimates[o * 3 + c];
+              report.energy[table] += value * bins.proj_solid_angle(int(o));
               errors.add_abs(se);
               if (value > 0 && value >= 0.1 * row_mean[c]) errors.rel.push_back(se / value);
               if (keep) {
@@ -752,6 +835,7 @@ ErrorReport error_report(const GonioWork& w, const HemisphereBins& bins, BsdfTab
       for (size_t i = 0; i < b; ++i) {
         const size_t e = cell * sb + in_side * b + i;
         const double value = w.transparency_sum[e] / gd;
+        report.energy[4 + in_side] += 3 * value;
         const double se = replica_se(w.transparency_sum[e], w.transparency_sum_sq[e], g);
         errors.add_abs(se);
         if (value > 0 && value >= 0.1 * mean) errors.rel.push_back(se / value);
@@ -759,16 +843,29 @@ ErrorReport error_report(const GonioWork& w, const HemisphereBins& bins, BsdfTab
       }
     }
   }
-  (void)bins;
+  for (double& e : report.energy) e /= double(w.cells * b * 3);
   return report;
 }
 
-// True when every table with entries meets the target (median and 95th percentile).
+// A table carrying less than this share of its incident side's energy (BRDF
+// + BTDF + transparency) is reported but not waited for (docs/design.md §5.3):
+// the wicker's BTDF, light that leaves through the holes after bouncing, is 8%.
+constexpr double kMinEnergyShare = 0.1;
+
+// Whether table t takes part in the target.
+bool counts_for_target(const ErrorReport& report, size_t t) {
+  const size_t side = t < 4 ? t / 2 : t - 4;
+  const double total = report.energy[side * 2] + report.energy[side * 2 + 1] + report.energy[4 + side];
+  return !report.tables[t].rel.empty() && report.energy[t] >= kMinEnergyShare * total;
+}
+
+// True when every table that counts meets the target (median and 95th percentile).
 bool meets_target(ErrorReport& report, double target) {
   if (!(target > 0)) return false;
-  for (TableErrors& t : report.tables) {
-    if (t.rel.empty()) continue;
-    if (t.quantile(0.5) > target || t.quantile(0.95) > 3 * target) return false;
+  for (size_t t = 0; t < report.tables.size(); ++t) {
+    if (!counts_for_target(report, t)) continue;
+    TableErrors& errors = report.tables[t];
+    if (errors.quantile(0.5) > target || errors.quantile(0.95) > 3 * target) return false;
   }
   return true;
 }
@@ -795,6 +892,10 @@ Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& opt
                       work->transparency_sum_sq.size() == expected.transparency_sum_sq.size() &&
                       work->albedo_sum.size() == expected.albedo_sum.size() &&
                       work->albedo_sum_sq.size() == expected.albedo_sum_sq.size() &&
+                      work->albedo_sum_aw.size() == expected.albedo_sum_aw.size() &&
+                      work->sum_nw.size() == expected.sum_nw.size() &&
+                      work->weight_sum.size() == expected.weight_sum.size() &&
+                      work->weight_sum_sq.size() == expected.weight_sum_sq.size() &&
                       work->tallies.size() == size_t(work->replicas_done) * kGonioTallyWords;
     if (!fits) return error("goniophotometer: the work in progress was sized for other levels or bins");
   }
@@ -804,10 +905,12 @@ Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& opt
   const HemisphereBins bins(options.bins_per_axis);
   const size_t table_size = gonio.table_size(), rows = gonio.rows();
   const size_t b_all = size_t(bins.count()), sb_all = 2 * b_all;
-  std::vector<double> estimate(table_size), transparency(rows);
+  std::vector<double> transparency(rows);
+  std::vector<int64_t> total(table_size), row_weight(rows);  // one replica, summed over the threads
   tbb::enumerable_thread_specific<Accumulator> accumulators([&] {
     Accumulator a;
     a.table.assign(table_size, 0);
+    a.row_weight.assign(rows, 0);
     return a;
   });
   bool target_met = false, stopped_by_time = false;
@@ -824,6 +927,7 @@ Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& opt
     const uint32_t g = work->replicas_done;
     for (Accumulator& a : accumulators) {
       std::fill(a.table.begin(), a.table.end(), 0);
+      std::fill(a.row_weight.begin(), a.row_weight.end(), 0);
       a.absorbed = {};
       a.queries = a.lost = a.truncated = 0;
     }
@@ -855,10 +959,11 @@ Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& opt
     // Fold the replica into the sums, in a fixed order.
     ReplicaTally tally;
     std::array<int64_t, 4> absorbed{};
-    std::fill(estimate.begin(), estimate.end(), 0.0);
-    std::vector<int64_t> total(table_size, 0);
+    std::fill(total.begin(), total.end(), 0);
+    std::fill(row_weight.begin(), row_weight.end(), 0);
     for (const Accumulator& a : accumulators) {
       for (size_t e = 0; e < table_size; ++e) total[e] += a.table[e];
+      for (size_t r = 0; r < rows; ++r) row_weight[r] += a.row_weight[r];
       for (size_t j = 0; j < 4; ++j) absorbed[j] += a.absorbed[j];
       tally.queries += a.queries;
       tally.lost += a.lost;
@@ -867,11 +972,14 @@ Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& opt
     tbb::parallel_for(tbb::blocked_range<size_t>(0, table_size, 1 << 14), [&](const tbb::blocked_range<size_t>& r) {
       for (size_t e = r.begin(); e != r.end(); ++e) {
         const double v = double(total[e]) * kInvFixedScale;
+        const double w = double(row_weight[e / (sb_all * 3)]) * kInvFixedScale;
         work->sum[e] += v;
         work->sum_sq[e] += v * v;
+        work->sum_nw[e] += v * w;
       }
     });
     for (size_t row = 0; row < rows; ++row) {
+      const double w = double(row_weight[row]) * kInvFixedScale;
       // The replica's directional albedo of the row, reflected (kind 0) and transmitted.
       const size_t in_side = (row % sb_all) / b_all;
       for (size_t kind = 0; kind < 2; ++kind) {
@@ -883,8 +991,11 @@ Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& opt
                       bins.proj_solid_angle(int(o));
           work->albedo_sum[(row * 2 + kind) * 3 + c] += albedo;
           work->albedo_sum_sq[(row * 2 + kind) * 3 + c] += albedo * albedo;
+          work->albedo_sum_aw[(row * 2 + kind) * 3 + c] += albedo * w;
         }
       }
+      work->weight_sum[row] += w;
+      work->weight_sum_sq[row] += w * w;
       work->transparency_sum[row] += transparency[row];
       work->transparency_sum_sq[row] += transparency[row] * transparency[row];
     }
@@ -933,8 +1044,9 @@ Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& opt
         for (size_t o = 0; o < b; ++o) {
           for (size_t c = 0; c < 3; ++c) {
             const size_t k = ((cell * b + i) * b + o) * 3 + c;
-            brdf[k] = float(work->sum[((cell * sb + in) * sb + s * b + o) * 3 + c] / gd);
-            btdf[k] = float(work->sum[((cell * sb + in) * sb + (1 - s) * b + o) * 3 + c] / gd);
+            const size_t row = cell * sb + in;
+            brdf[k] = float(entry_estimate(*work, (row * sb + s * b + o) * 3 + c, row).value);
+            btdf[k] = float(entry_estimate(*work, (row * sb + (1 - s) * b + o) * 3 + c, row).value);
           }
         }
         trans[cell * b + i] = float(work->transparency_sum[cell * sb + in] / gd);
@@ -959,7 +1071,12 @@ Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& opt
   // Step 4: errors and tallies, in replica order.
   ErrorReport report = error_report(*work, bins, options.keep_standard_errors ? &tables : nullptr);
   nlohmann::json summary = nlohmann::json::object();
-  for (size_t t = 0; t < 6; ++t) summary[kTableName[t]] = report.tables[t].json();
+  for (size_t t = 0; t < 6; ++t) {
+    const bool counts = counts_for_target(report, t);
+    summary[kTableName[t]] = report.tables[t].json();
+    summary[kTableName[t]]["energy"] = report.energy[t];
+    summary[kTableName[t]]["counts_for_target"] = counts;
+  }
   // The directional albedo sum_o table(i,o) projsolid(o), from each replica's own.
   for (size_t in_side = 0; in_side < 2; ++in_side) {
     for (size_t kind = 0; kind < 2; ++kind) {
@@ -968,8 +1085,7 @@ Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& opt
         for (size_t i = 0; i < b; ++i) {
           for (size_t c = 0; c < 3; ++c) {
             const size_t e = ((cell * sb + in_side * b + i) * 2 + kind) * 3 + c;
-            const double value = work->albedo_sum[e] / gd;
-            const double se = replica_se(work->albedo_sum[e], work->albedo_sum_sq[e], int(work->replicas_done));
+            const auto [value, se] = albedo_estimate(*work, e, cell * sb + in_side * b + i);
             errors.add_abs(se);
             if (value > 0) errors.rel.push_back(se / value);
             if (options.keep_standard_errors)

@@ -74,7 +74,7 @@ struct GonioOptions {
   // Per replica: escape rays per finest row (cell, incident sphere bin), so
   // samples * cells / kGonioRaysPerBin surface points, and as many straight
   // rays per row for the transparency; in [1, kGonioMaxSamples].
-  int samples = 64;
+  int samples = 256;
   int walks = 16;         // inter-reflection walks per surface point and side, in [1, kGonioMaxWalks]
   int bounces = 16;       // most interactions a path may have, in [1, kGonioMaxBounces]
   // Replicas: at least min_replicas, then more until every table's median
@@ -83,7 +83,7 @@ struct GonioOptions {
   // max_seconds of this phase have passed (0: no limit; a bake stopped by it
   // is not reproducible). 2 <= min_replicas <= max_replicas <= kGonioMaxReplicas.
   int min_replicas = 16;
-  int max_replicas = 64;
+  int max_replicas = 256;
   double target_error = 0.01;
   double max_seconds = 0;
   uint64_t seed = 1;
@@ -110,10 +110,16 @@ struct GonioWork {
   // [cell][incident sphere bin 2B][exit sphere bin 2B][3]: sphere bin =
   // side * B + bin (common/bins.h); brdf_front is (front, front), btdf_front
   // (front, back), brdf_back (back, back), btdf_back (back, front).
-  std::vector<double> sum, sum_sq;
-  std::vector<double> transparency_sum, transparency_sum_sq;  // [cell][incident sphere bin]
-  // [cell][incident sphere bin][reflected, transmitted][3]: the directional albedo.
-  std::vector<double> albedo_sum, albedo_sum_sq;
+  // Of each replica's raw estimate N (before the row's normalization, docs/design.md
+  // §5.3): sums of N, N^2 and N times the row's landing weight W.
+  std::vector<double> sum, sum_sq, sum_nw;
+  // [cell][incident sphere bin]: the row's landing weight W (sums of W and W^2)
+  // and its transparency T (sums of T and T^2).
+  std::vector<double> weight_sum, weight_sum_sq;
+  std::vector<double> transparency_sum, transparency_sum_sq;
+  // [cell][incident sphere bin][reflected, transmitted][3]: the directional
+  // albedo's raw estimate (sums of A, A^2, A W).
+  std::vector<double> albedo_sum, albedo_sum_sq, albedo_sum_aw;
   std::vector<uint64_t> tallies;  // [replica][kGonioTallyWords], replicas_done of them
   uint32_t replicas_done = 0;
   std::function<void()> after_item;
@@ -184,9 +190,10 @@ Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& opt
 // --- The goniophotometer's checkpoint section (goniophotometer_checkpoint.cpp;
 // the container is formats/checkpoint_file.h, the layout docs/resume.md):
 //   tag 1: u32 B | u64 cells | u32 replicas_done | when replicas_done > 0:
-//          f64 sum, sum_sq (cells*2B*2B*3 each) | f64 transparency_sum,
-//          transparency_sum_sq (cells*2B each) | f64 albedo_sum, albedo_sum_sq
-//          (cells*2B*2*3 each) | replicas_done x kGonioTallyWords u64
+//          f64 sum, sum_sq, sum_nw (cells*2B*2B*3 each) | f64 weight_sum,
+//          weight_sum_sq, transparency_sum, transparency_sum_sq (cells*2B each) |
+//          f64 albedo_sum, albedo_sum_sq, albedo_sum_aw (cells*2B*2*3 each) |
+//          replicas_done x kGonioTallyWords u64
 inline constexpr uint32_t kGonioCheckpointTag = 1;
 
 // Appends the section of `work`'s finished replicas.

@@ -2,11 +2,22 @@
 // and tallies (the section's layout is in goniophotometer.h).
 #include "baker/goniophotometer.h"
 
+#include <array>
 #include <span>
 
 #include "formats/checkpoint_file.h"
 
 namespace loom::bake {
+namespace {
+
+// The work's arrays in the section's order (goniophotometer.h).
+template <typename Work>
+auto work_arrays(Work& w) {
+  return std::array{&w.sum,          &w.sum_sq,           &w.sum_nw,     &w.weight_sum,   &w.weight_sum_sq,
+                    &w.transparency_sum, &w.transparency_sum_sq, &w.albedo_sum, &w.albedo_sum_sq, &w.albedo_sum_aw};
+}
+
+}  // namespace
 
 void save_bsdf_checkpoint(CheckpointBuilder& file, const GonioWork& w) {
   file.add_section(kGonioCheckpointTag, [&](CheckpointSectionWriter& out) {
@@ -14,12 +25,7 @@ void save_bsdf_checkpoint(CheckpointBuilder& file, const GonioWork& w) {
     out.put(w.cells);
     out.put(w.replicas_done);
     if (w.replicas_done == 0) return;
-    out.put_span(std::span<const double>(w.sum));
-    out.put_span(std::span<const double>(w.sum_sq));
-    out.put_span(std::span<const double>(w.transparency_sum));
-    out.put_span(std::span<const double>(w.transparency_sum_sq));
-    out.put_span(std::span<const double>(w.albedo_sum));
-    out.put_span(std::span<const double>(w.albedo_sum_sq));
+    for (const std::vector<double>* v : work_arrays(w)) out.put_span(std::span<const double>(*v));
     out.put_span(std::span<const uint64_t>(w.tallies.data(), size_t(w.replicas_done) * kGonioTallyWords));
   });
 }
@@ -36,9 +42,7 @@ Result<std::optional<GonioWork>> load_bsdf_checkpoint(const CheckpointFile& file
     return file.corrupt("its bsdf section does not fit the options");
   if (done > 0) {
     work.tallies.assign(size_t(done) * kGonioTallyWords, 0);
-    for (std::vector<double>* v : {&work.sum, &work.sum_sq, &work.transparency_sum, &work.transparency_sum_sq,
-                                   &work.albedo_sum, &work.albedo_sum_sq})
-      s.get_into(v->data(), v->size());
+    for (std::vector<double>* v : work_arrays(work)) s.get_into(v->data(), v->size());
     s.get_into(work.tallies.data(), work.tallies.size());
   }
   if (s.failed() || !s.at_end()) return file.corrupt("its bsdf section has the wrong size");

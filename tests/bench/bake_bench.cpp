@@ -70,14 +70,14 @@ void BM_EmbreeWicker(benchmark::State& state) {
 }
 BENCHMARK(BM_EmbreeWicker);
 
-// The whole goniophotometer on one thread: level 0 only, 4x4 bins, 256 rays per bin.
+// The whole goniophotometer on one thread at the default levels, bins,
+// samples and walks, eight replicas per iteration.
 void BM_BakeBsdf(benchmark::State& state) {
   const WickerFixture& f = wicker();
   tbb::global_control one_thread(tbb::global_control::max_allowed_parallelism, 1);
   bake::GonioOptions options;
-  options.levels = 1;
-  options.bins_per_axis = 4;
-  options.samples = 256;
+  options.min_replicas = options.max_replicas = 8;
+  options.target_error = 0;
   double rays = 0;
   for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop variable is unused by design
     auto tables = bake::bake_bsdf(*f.scene, options);

@@ -172,7 +172,8 @@ constexpr double kChiSquareZ = 4;
 // entry is the mean of 4^(L-1-l) finest cells, whose errors are independent
 // or, sharing points, positively correlated: their largest se bounds it).
 void expect_flat_table(const std::vector<std::vector<float>>& table, const std::vector<float>& se,
-                       const HemisphereBins& bins, int levels, const Rgb& value, const char* what) {
+                       const HemisphereBins& bins, int levels, const Rgb& value, const char* what,
+                       double sigmas = kSigmas) {
   const int b = bins.count();
   const int finest = 1 << (levels - 1);
   int failures = 0;
@@ -189,7 +190,7 @@ void expect_flat_table(const std::vector<std::vector<float>>& table, const std::
                   sigma = std::max(sigma, double(se[bsdf_index(finest, b, fu, fv, in, out, c)]));
               const double got = double(table[size_t(level)][bsdf_index(cells, b, cu, cv, in, out, c)]);
               const double want = double(value[c]) / kPiD;
-              const double tol = kSigmas * sigma + 1e-6 * want;
+              const double tol = sigmas * sigma + 1e-6 * want;
               if (std::fabs(got - want) > tol && ++failures <= 5)
                 ADD_FAILURE() << what << " level " << level << " cell (" << cu << "," << cv << ") bins " << in
                               << "->" << out << " channel " << c << ": " << got << " vs " << want << " (tol "
@@ -256,15 +257,21 @@ TEST(GonioIncidentSampling, CosineWeightedInsideEachBin) {
 TEST(GonioFlatTile, LambertianIsAlbedoOverPiEverywhere) {
   const Rgb albedo(0.2f, 0.5f, 0.8f);
   const Sample sample = flat_tile(albedo);
-  GonioOptions options;  // the defaults, with 32 replicas (see small_options)
+  // The defaults, with 64 replicas. An entry's error over its reported
+  // standard error is then t-distributed with 63 degrees of freedom. The
+  // entries of a cell that share an exit bin share that bin's escape noise,
+  // so the table holds ~16 cells x 128 exit bins = 2048 independent groups
+  // per side: 3 sigma would fail somewhere by chance in every run, 5 in ~4%
+  // of runs (seed 1 of 32 replicas had one group at 5.5). 6 sigma: ~4e-4.
+  GonioOptions options;
   options.keep_standard_errors = true;
-  options.min_replicas = options.max_replicas = 32;
+  options.min_replicas = options.max_replicas = 64;
   auto tables = bake(sample, options);
   ASSERT_TRUE(tables) << tables.message();
   const HemisphereBins bins(options.bins_per_axis);
   for (int side = 0; side < 2; ++side) {
     expect_flat_table(tables->brdf[size_t(side)], tables->brdf_se[size_t(side)], bins, options.levels, albedo,
-                      side == 0 ? "brdf front" : "brdf back");
+                      side == 0 ? "brdf front" : "brdf back", 6.0);
     EXPECT_TRUE(all_zero(tables->btdf[size_t(side)]));
     EXPECT_TRUE(all_zero(tables->transparency[size_t(side)]));
   }

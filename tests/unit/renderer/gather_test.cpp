@@ -63,7 +63,7 @@ struct Packs {
 // The tests' bake settings (small and fast), plus `extra`.
 int run_bake(const fs::path& sample, const fs::path& out, const std::string& extra, std::string* err) {
   return test::run_bake(kBake, sample, out,
-                        std::string("--levels 3 --bins 4 --samples 128 --bounces 100 --microfacets 64 "
+                        std::string("--levels 3 --bins 4 --samples 64 --max-replicas 16 --bounces 100 --microfacets 64 "
                                     "--shadow-rays 16 --form-factor-rays 16 --seed 1 --threads 2 -q ") + extra, err);
 }
 
