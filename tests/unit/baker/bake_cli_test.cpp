@@ -73,9 +73,10 @@ TEST(BakeCli, CtrlCStopsWithinASecondAndResumeFinishesTheSamePack) {
   fs::remove_all(dir);
   fs::create_directories(dir);
   const fs::path sample = fs::path(LOOM_SOURCE_DIR) / "assets" / "samples" / "grid.obj";
-  // ~0.5 s of bsdf work on 2 threads: long beside the first checkpoint's 0.02 s.
+  // ~0.5 s of bsdf work on 2 threads (16 replicas): long beside the first
+  // checkpoint, saved after the first replica.
   const std::vector<std::string> settings = {sample.string(), "--levels", "3", "--bins", "4", "--samples", "400",
-                                             "--bounces", "4", "--microfacets", "8", "--shadow-rays", "1",
+                                             "--max-replicas", "16", "--bounces", "4", "--microfacets", "8", "--shadow-rays", "1",
                                              "--form-factor-rays", "8", "--threads", "2", "-q"};
   const auto with = [&](const fs::path& pack, std::vector<std::string> more) {
     std::vector<std::string> args = settings;
