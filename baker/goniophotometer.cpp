@@ -6,7 +6,7 @@
 //      (trace_point) and transparency rows (trace_transparency), summed in
 //      fixed point; then the replica is folded into the work's sums; more
 //      replicas until the per-entry errors meet the target.
-//   3. The finest tables are the replicas' mean; a parent the mean of its four children.
+//   3. The finest tables from the replicas' sums, each row normalized; a parent the mean of its four children.
 //   4. Summarize the per-entry errors and the absorbed (lost, truncated) energy.
 //
 // Estimator. Light of constant radiance L from bin i onto the cell's part of
@@ -35,11 +35,21 @@
 // stratified along the cumulative area. For a flat tile every ray escapes and
 // |n.w| = w.z, so the entries are exact up to how the points fall in the cells.
 //
+// Row normalization. Everything that lands from a row is 1 - transparency of
+// it: the entries' weights W summed over a row estimate exactly that. Their
+// noise (how many points' rays happen to land in the row) is shared by every
+// entry of the row, and 1 - T is known far better (straight rays, another
+// estimate), so an entry is N (1 - T) / W with N its raw estimate, pooled
+// over the replicas (normalized() below: a ratio of means, with the delta
+// method's standard error). For a flat tile this leaves only the escape rays'
+// cosine noise inside the bins.
+//
 // Honest errors. A replica is an independent estimate (its own random streams
-// for every point and row); the tables are the mean of G replicas and each
-// entry's standard error is the replicas' standard deviation / sqrt(G): what
-// two bakes with different seeds differ by, with no assumption on the
-// stratification or on how entries correlate.
+// for every point and row); the tables come from the sums of G replicas and
+// each entry's standard error from their spread (for a plain mean, the
+// replicas' standard deviation / sqrt(G); for the normalized entries, the delta
+// method on the same sums): what two bakes with different seeds differ by,
+// with no assumption on the stratification or on how entries correlate.
 //
 // Determinism. Within a replica every thread adds into its own fixed-point
 // accumulator; integer sums do not depend on the order, so neither the thread
@@ -1018,7 +1028,7 @@ Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& opt
   }
   if (interrupted()) return interrupted_status();
 
-  // Step 3: the finest level is the replicas' mean; parents the mean of their children.
+  // Step 3: the finest level from the replicas' sums (normalized rows); parents the mean of their children.
   BsdfTables tables;
   tables.levels = options.levels;
   tables.bins_per_axis = options.bins_per_axis;

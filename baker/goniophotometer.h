@@ -21,9 +21,10 @@
 // that bin (single scattering, for every incident bin at once). Walks from the
 // point add the multiply scattered rest. So every (incident, exit) pair of
 // every cell is served by every point. Transparency is straight rays, as
-// before. The work runs as independent replicas (each a stratified point set
-// with its own random streams); a table is their mean and each entry's
-// standard error comes from their spread, so the errors reported are what two
+// before; each row is normalized to its landing energy 1 - transparency. The
+// work runs as independent replicas (each a stratified point set
+// with its own random streams); a table comes from their sums and each
+// entry's standard error from their spread, so the errors reported are what two
 // bakes with different seeds differ by, whatever the stratification does.
 // Replicas are added until the per-entry errors meet target_error (or
 // max_replicas, or max_seconds).
