@@ -396,7 +396,7 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   stats.set("resume/units_total", bsdf_items + 2 * patches);
   if (resumed)
     stats.set("resume/summary",
-              fmt::format("resumed from {}: reused {} of {} bsdf items, {} of {} shadow-map patches, {} of {} "
+              fmt::format("resumed from {}: reused {} of {} bsdf replicas, {} of {} shadow-map patches, {} of {} "
                           "inter-reflection patches and {} bounces{}",
                           checkpoint_file.string(), bsdf_reused, bsdf_items, shadow_reused, patches, fi_reused,
                           patches, interreflection_reused ? fi.bounces : bounces_reused,
