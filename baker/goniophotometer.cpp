@@ -731,8 +731,8 @@ uint64_t bsdf_memory_bytes(const GonioOptions& options, int threads) {
   const uint64_t finest = uint64_t(1) << (2 * (o.levels - 1));
   const uint64_t entries = finest * sphere_bins * sphere_bins * 3;
   const uint64_t workers = uint64_t(threads > 0 ? threads : std::max(1u, std::thread::hardware_concurrency()));
-  // Sums (2 doubles), one replica's estimate (double), one int64 accumulator per worker.
-  return table_floats(o) * sizeof(float) + entries * (3 + workers) * 8 + finest * sphere_bins * 4 * 8;
+  // Sums (3 doubles), one replica summed over the threads (int64), one int64 accumulator per worker.
+  return table_floats(o) * sizeof(float) + entries * (4 + workers) * 8 + finest * sphere_bins * 8 * 8;
 }
 
 GonioWork GonioWork::empty_for(const GonioOptions& options) {

@@ -63,13 +63,13 @@ TEST(BakeInputMatrix, MemoryEstimateAddsUpItsParts) {
   const BakeMemory m = estimate_bake_memory(o, patches);
   // The tables alone: 2 sides x sum over levels of 4^l cells x (2 x 64^2 x 3 + 64) floats.
   const uint64_t table_floats = 2 * (1 + 4 + 16) * (2 * 64 * 64 * 3 + 64);
-  // The work's sums: 16 finest cells x 128 x 128 sphere-bin pairs x 3 channels, as
-  // doubles (sum, sum of squares, the replica's estimate) and one int64
-  // accumulator per thread.
+  // The work's sums: 16 finest cells x 128 x 128 sphere-bin pairs x 3 channels,
+  // as doubles (sums of N, N^2, N W), one replica's total (int64) and one int64
+  // accumulator per thread; per row (16 x 128) a few more.
   const uint64_t entries = 16 * 128 * 128 * 3;
   const uint64_t threads = std::max(1u, std::thread::hardware_concurrency());
-  EXPECT_GE(m.bsdf_bytes, table_floats * sizeof(float) + entries * (3 + threads) * 8);
-  EXPECT_LT(m.bsdf_bytes, table_floats * sizeof(float) + entries * (3 + threads) * 8 + 16 * 128 * 64);
+  EXPECT_GE(m.bsdf_bytes, table_floats * sizeof(float) + entries * (4 + threads) * 8);
+  EXPECT_LT(m.bsdf_bytes, table_floats * sizeof(float) + entries * (4 + threads) * 8 + 16 * 128 * 128);
   // F_i alone holds values and standard errors: patches x 128 sphere bins x 6 floats.
   EXPECT_GE(m.interreflection_bytes, patches * 128 * 6 * sizeof(float));
   EXPECT_GT(m.shadow_bytes, 0u);
