@@ -315,6 +315,22 @@ struct Accumulator {
 // reach the horizon (z = 0).
 float inside_bin(float u) { return std::clamp(u, 0x1p-25f, 1.0f - 0x1p-24f); }
 
+// A direction uniform inside bin `bin` of an n x n grid (the equal-area map of
+// common/bins.h, evaluated in float: HemisphereBins::direction's double map
+// and its edge checks exist so that a direction lands back in its bin; an
+// escape ray's bin is known by construction, and a float direction off the
+// bin by ~1e-7 changes nothing measurable). A third of the points' time was
+// the double map's sincos.
+Vec3 bin_direction(int n, int bin, bool back, float u, float v) {
+  const float a = 2.0f * (float(bin % n) + u) / float(n) - 1.0f;
+  const float b = 2.0f * (float(bin / n) + v) / float(n) - 1.0f;
+  const Vec2 d = concentric_square_to_disk(a, b);
+  const float r2 = d.x * d.x + d.y * d.y;
+  const float scale = std::sqrt(std::max(0.0f, 2.0f - r2));
+  const float z = 1.0f - r2;
+  return {d.x * scale, d.y * scale, back ? -z : z};
+}
+
 // Random streams: surface point k of replica g, and transparency row r of replica g.
 uint64_t point_stream(uint32_t replica, uint64_t k) { return (uint64_t(replica) << 44) + k; }
 uint64_t row_stream(uint32_t replica, size_t row) { return (uint64_t(1) << 63) + (uint64_t(replica) << 32) + row; }
@@ -500,9 +516,9 @@ void Goniophotometer::trace_point(uint32_t replica, uint64_t k, Accumulator& acc
     for (int r = 0; r < R; ++r) {
       // Uniform inside the bin.
       const float u1 = inside_bin(rng.uniform()), u2 = inside_bin(rng.uniform());
-      const Vec3 w = bins_.direction(bin % bin_count_, h, u1, u2);
+      const Vec3 w = bin_direction(bins_.n(), bin % bin_count_, h == Side::kBack, u1, u2);
       const float cos_n = dot(n, w);
-      const PeriodicHit hit = scene_.trace(x + n * (cos_n >= 0 ? epsilon : -epsilon), w);
+      const PeriodicTracer::Visibility hit = scene_.visibility(x + n * (cos_n >= 0 ? epsilon : -epsilon), w);
       acc.queries += hit.queries;
       if (hit.end == TraceEnd::kLost) ++acc.lost;
       if (hit.end != TraceEnd::kExitFront && hit.end != TraceEnd::kExitBack) continue;
@@ -663,7 +679,7 @@ double Goniophotometer::trace_transparency(uint32_t replica, size_t row, Accumul
     const double run = double(z_start) / double(toward_light.z);
     const Vec3 origin(static_cast<float>(wrap01(px + double(toward_light.x) * run)),
                       static_cast<float>(wrap01(py + double(toward_light.y) * run)), z_start);
-    const PeriodicHit hit = scene_.trace(origin, -toward_light);
+    const PeriodicTracer::Visibility hit = scene_.visibility(origin, -toward_light);
     acc.queries += hit.queries;
     if (hit.end == TraceEnd::kExitFront || hit.end == TraceEnd::kExitBack) ++untouched;
     if (hit.end == TraceEnd::kLost) ++acc.lost;

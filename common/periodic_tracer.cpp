@@ -77,8 +77,37 @@ PeriodicHit PeriodicTracer::trace(Vec3 origin, Vec3 dir) const {
   return result;
 }
 
+PeriodicTracer::Visibility PeriodicTracer::visibility(Vec3 origin, Vec3 dir) const {
+  constexpr float kInf = std::numeric_limits<float>::infinity();
+  Visibility result;
+  Vec3 o(wrap01(origin.x), wrap01(origin.y), origin.z);
+  for (int crossing = 0; crossing < kMaxCellCrossings; ++crossing) {
+    // As trace(): the cell's sides and the slab's faces, a hair past the boundary.
+    const float tx = dir.x > 0 ? (1.0f - o.x) / dir.x : (dir.x < 0 ? -o.x / dir.x : kInf);
+    const float ty = dir.y > 0 ? (1.0f - o.y) / dir.y : (dir.y < 0 ? -o.y / dir.y : kInf);
+    const float tz = dir.z > 0 ? (z_max_ - o.z) / dir.z : (dir.z < 0 ? (z_min_ - o.z) / dir.z : kInf);
+    const float t_cell = std::max(0.0f, std::min({tx, ty, tz}));
+    ++result.queries;
+    if (rays_->occluded(Ray{o, dir, 0.0f, t_cell * (1.0f + 1e-6f) + 1e-7f})) {
+      result.end = TraceEnd::kHit;
+      return result;
+    }
+    if (tz <= tx && tz <= ty) {
+      result.end = dir.z > 0 ? TraceEnd::kExitFront : TraceEnd::kExitBack;
+      return result;
+    }
+    o = o + dir * t_cell;
+    if (tx <= ty) o.x = dir.x > 0 ? 0.0f : 1.0f;
+    if (ty <= tx) o.y = dir.y > 0 ? 0.0f : 1.0f;
+    o.x = std::clamp(o.x, 0.0f, 1.0f);
+    o.y = std::clamp(o.y, 0.0f, 1.0f);
+  }
+  result.end = TraceEnd::kLost;
+  return result;
+}
+
 bool PeriodicTracer::escapes(Vec3 origin, Vec3 dir) const {
-  const TraceEnd end = trace(origin, dir).end;
+  const TraceEnd end = visibility(origin, dir).end;
   return end == TraceEnd::kExitFront || end == TraceEnd::kExitBack;
 }
 

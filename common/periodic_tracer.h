@@ -48,6 +48,14 @@ class PeriodicTracer {
   // Traces from `origin` (tile space, any x and y: they are wrapped) along the
   // unit direction `dir`. The caller offsets origins off surfaces.
   PeriodicHit trace(Vec3 origin, Vec3 dir) const;
+  // Visibility only (Embree occlusion queries, cheaper than trace): kExitFront
+  // or kExitBack when the ray leaves the slab touching nothing, kHit when it
+  // hits something (no triangle or point is reported), kLost as for trace.
+  struct Visibility {
+    TraceEnd end = TraceEnd::kLost;
+    uint32_t queries = 0;  // one per cell crossed
+  };
+  Visibility visibility(Vec3 origin, Vec3 dir) const;
   // True when the ray leaves the slab (either way) without hitting anything.
   bool escapes(Vec3 origin, Vec3 dir) const;
 
