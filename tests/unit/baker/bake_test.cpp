@@ -8,6 +8,8 @@
 #include <fstream>
 #include <string>
 
+#include <nlohmann/json.hpp>
+
 #include "baker/bake.h"
 #include "common/bins.h"
 #include "formats/pack.h"
@@ -82,6 +84,22 @@ TEST(Bake, FlatTileGivesLambertianPack) {
   }
   EXPECT_GT(stats.json()["rays"]["total"].get<double>(), 0.0);
   EXPECT_TRUE(stats.json().contains("error_summary"));
+  // The preparation's fidelity and the tables' per-entry errors, in the
+  // stats and in the pack's metadata (what loom-pack info prints).
+  const nlohmann::json& prepare = stats.json()["prepare"];
+  for (const char* key : {"method", "hausdorff", "area_change", "transparency_change_0", "transparency_change_45",
+                          "transparency_change_70"})
+    EXPECT_TRUE(prepare.contains(key)) << key;
+  EXPECT_LE(prepare["hausdorff"].get<double>(), 1e-3);
+  const nlohmann::json& bsdf = stats.json()["bsdf"];
+  EXPECT_GE(bsdf["replicas"].get<int>(), 16);
+  EXPECT_GT(bsdf["brdf_front_median_rel"].get<double>(), 0.0);
+  const nlohmann::json metadata = nlohmann::json::parse(pack->header().metadata_json);
+  EXPECT_EQ(metadata["preparation"]["method"], prepare["method"]);
+  EXPECT_EQ(metadata["preparation"]["transparency"]["angles_deg"], nlohmann::json::array({0, 45, 70}));
+  EXPECT_EQ(metadata["error_summary"]["brdf_front"]["median_rel"].get<double>(),
+            bsdf["brdf_front_median_rel"].get<double>());
+  EXPECT_GT(metadata["error_summary"]["brdf_front"]["entries"].get<uint64_t>(), 0u);
 }
 
 struct Refusal {
