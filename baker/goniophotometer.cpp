@@ -304,6 +304,7 @@ struct Entry {
 // end), and a point's scratch space (reused: no allocation per point).
 struct Accumulator {
   std::vector<float> dsum, m, response;
+  std::array<std::vector<uint32_t>, 2> nonzero;  // per side: the response's non-zero entries
   std::vector<Entry> entries;
   std::vector<int64_t> table;         // GonioWork::sum's layout, fixed point
   std::vector<int64_t> row_weight;    // [cell][incident sphere bin]: landing weight W, fixed point
@@ -596,6 +597,11 @@ void Goniophotometer::trace_point(uint32_t replica, uint64_t k, Accumulator& acc
         response[(sigma * size_t(sb) + size_t(o)) * 3 + ch] = float(v / proj_[size_t(o)]);
       }
     }
+    // The exits this side reaches at all: a point deep in a weave sees few.
+    acc.nonzero[sigma].clear();
+    const float* resp = response.data() + sigma * size_t(sb) * 3;
+    for (uint32_t j = 0; j < uint32_t(sb) * 3; ++j)
+      if (resp[j] != 0) acc.nonzero[sigma].push_back(j);
   }
 
   // 4. Every entry times the response, into the replica's table. The pair
@@ -608,7 +614,7 @@ void Goniophotometer::trace_point(uint32_t replica, uint64_t k, Accumulator& acc
     const size_t sigma = size_t(e.sigma), other = 1 - sigma;
     const float* resp = response.data() + sigma * size_t(sb) * 3;
     int64_t* row = acc.table.data() + (size_t(e.cell) * size_t(sb) + size_t(e.bin)) * size_t(sb) * 3;
-    for (size_t j = 0; j < size_t(sb) * 3; ++j) row[j] += to_fixed(e.w * double(resp[j]));
+    for (const uint32_t j : acc.nonzero[sigma]) row[j] += to_fixed(e.w * double(resp[j]));
     // The diagonal, replaced.
     const size_t i = size_t(e.bin);
     const double d_same_loo = (e.w * double(dsum[sigma * size_t(sb) + i]) - e.w_own) * proj_[i] * loo;
@@ -672,9 +678,13 @@ double Goniophotometer::trace_transparency(uint32_t replica, size_t row, Accumul
     // random one of the m x m, so its first proposal is uniform over the bin
     // and the accepted direction has exactly the cosine density (inverting
     // the bin's map, sample_bin_cosine, costs as much as the ray).
-    Vec3 toward_light = bins_.direction(in_bin, side, inside_bin(float(du)), inside_bin(float(dv)));
-    while (rng.uniform() * z_max_[size_t(in_bin)] > std::fabs(toward_light.z))
-      toward_light = bins_.direction(in_bin, side, inside_bin(rng.uniform()), inside_bin(rng.uniform()));
+    const bool back = side == Side::kBack;
+    const int n = bins_.n();
+    Vec3 toward_light = bin_direction(n, in_bin, back, inside_bin(float(du)), inside_bin(float(dv)));
+    while (rng.uniform() * z_max_[size_t(in_bin)] > std::fabs(toward_light.z)) {
+      const float u1 = inside_bin(rng.uniform()), u2 = inside_bin(rng.uniform());
+      toward_light = bin_direction(n, in_bin, back, u1, u2);
+    }
     LOOM_CHECK(toward_light.z != 0.0f);
     const double run = double(z_start) / double(toward_light.z);
     const Vec3 origin(static_cast<float>(wrap01(px + double(toward_light.x) * run)),
