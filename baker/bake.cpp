@@ -1,5 +1,6 @@
 #include "baker/bake.h"
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <memory>
@@ -44,6 +45,34 @@ Status stopped(CheckpointWriter& checkpoint, Stats& stats) {
 
 
 namespace {
+
+// F_i's per-entry errors, reported as the tables' are (docs/design.md §5.3):
+// the median and 95th percentile of the relative standard errors of the
+// entries at least a tenth of their row's mean (row: patch and channel, over
+// the sphere bins). F_i is not converged adaptively: its error is reported.
+nlohmann::json interreflection_errors(const Interreflection& fi, int sphere_bins) {
+  std::vector<double> rel;
+  const size_t bins = size_t(sphere_bins), per_patch = bins * 3;
+  for (size_t patch = 0; patch * per_patch < fi.values.size(); ++patch) {
+    for (size_t c = 0; c < 3; ++c) {
+      double mean = 0;
+      for (size_t k = 0; k < bins; ++k) mean += double(fi.values[patch * per_patch + k * 3 + c]) / double(bins);
+      for (size_t k = 0; k < bins; ++k) {
+        const size_t e = patch * per_patch + k * 3 + c;
+        const double v = double(fi.values[e]);
+        if (v > 0 && v >= 0.1 * mean && e < fi.std_error.size()) rel.push_back(double(fi.std_error[e]) / v);
+      }
+    }
+  }
+  const auto quantile = [&](double q) {
+    if (rel.empty()) return 0.0;
+    const size_t k = std::min(rel.size() - 1, static_cast<size_t>(q * double(rel.size() - 1) + 0.5));
+    std::nth_element(rel.begin(), rel.begin() + std::ptrdiff_t(k), rel.end());
+    return rel[k];
+  };
+  const double median = quantile(0.5), p95 = quantile(0.95);
+  return {{"median_rel", median}, {"p95_rel", p95}, {"entries", rel.size()}};
+}
 
 GonioOptions gonio_options(const BakeOptions& options) {
   GonioOptions gonio;
@@ -319,6 +348,9 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
   if (interrupted()) return stopped(checkpoint, stats);  // everything is done: the checkpoint keeps it all
   stats.set("time/interreflection_s", phase.seconds());
   stats.set("rays/interreflection", inter->rays);
+  const nlohmann::json fi_errors = interreflection_errors(*inter, 2 * options.bins_per_axis * options.bins_per_axis);
+  stats.set("interreflection/median_rel", fi_errors["median_rel"]);
+  stats.set("interreflection/p95_rel", fi_errors["p95_rel"]);
 
   // 5. The pack.
   phase.reset();
@@ -331,6 +363,7 @@ Status bake(const std::filesystem::path& sample_path, const std::filesystem::pat
                                        m.transmittance.g, m.transmittance.b});
   nlohmann::json error_summary = tables->error_summary;
   error_summary["interreflection_mean_std_error"] = inter->mean_std_error;
+  error_summary["interreflection"] = fi_errors;
   nlohmann::json metadata = {
       {"bake",
        {{"sample", sample_path.filename().string()},
