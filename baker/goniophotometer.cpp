@@ -538,9 +538,10 @@ void Goniophotometer::trace_point(uint32_t replica, uint64_t k, Accumulator& acc
   }
   if (entries.empty()) return;  // no light reaches the point
 
-  // 2. Walks for the multiply scattered rest: the light side sigma scatters
-  // leaves it (or, transmitted, the other side) with a cosine distribution;
-  // a first segment that escapes is single scattering, already counted in dsum.
+  // 2. Walks for the multiply scattered rest: the light that side sigma
+  // receives leaves it (or, transmitted, the other side) with a cosine
+  // distribution; a first segment that escapes is single scattering, already
+  // counted in dsum.
   std::array<bool, 2> lit{}, needed{};
   for (const Entry& e : entries) lit[size_t(e.sigma)] = true;
   const bool transmits = s.p_reflect < 1;
