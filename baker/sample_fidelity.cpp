@@ -56,6 +56,10 @@ double one_sided(const Mesh& from, const std::vector<Triangle3>& to, double spac
   const double stop2 = stop_above * stop_above;
   std::atomic<bool> stop{false};
   Tree tree(to.begin(), to.end());
+  // Built here, before the parallel queries: CGAL builds the tree and its
+  // search structure lazily on the first query otherwise, and threads would
+  // race to build it.
+  tree.build();
   tree.accelerate_distance_queries();
   return std::sqrt(tbb::parallel_reduce(
       tbb::blocked_range<size_t>(0, from.triangle_count()), 0.0,

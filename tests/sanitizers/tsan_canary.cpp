@@ -47,6 +47,10 @@ long clean_loops() {
   return total;
 }
 
+// One unsynchronized read-modify-write, kept out of line so that the compiler
+// cannot fold a loop of them into one.
+__attribute__((noinline)) void bump(long& value, long by) { value += by; }
+
 // Two tasks, each waiting (up to 30 s) until both have started, so that two
 // threads really run them at once whatever the machine's load (a loop of many
 // small tasks ran on one thread under a loaded ctest, and nothing raced). The
@@ -61,7 +65,7 @@ long racy_loop() {
         const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(30);
         while (started.load(std::memory_order_relaxed) < 2 && std::chrono::steady_clock::now() < give_up)
           std::this_thread::yield();
-        shared += long(r.size());  // the planted race
+        for (int i = 0; i < 1000; ++i) bump(shared, long(r.size()));  // the planted race
       },
       tbb::simple_partitioner());
   return shared;
@@ -75,7 +79,12 @@ int main(int argc, char** argv) {
     return 0;
   }
   if (argc == 2 && std::strcmp(argv[1], "race") == 0) {
-    std::printf("racy loop: %ld\n", racy_loop());
+    // Up to 50 rounds: on this project's 2-core machines TSan missed the
+    // race between the two tasks in about half of the single runs (a lost
+    // update showed they did overlap); the first report ends the program.
+    long total = 0;
+    for (int round = 0; round < 50; ++round) total += racy_loop();
+    std::printf("racy loops: %ld\n", total);
     return 0;
   }
   std::fprintf(stderr, "usage: tsan_canary clean|race\n");
