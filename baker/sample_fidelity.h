@@ -33,7 +33,7 @@ namespace loom::bake {
 
 struct Sample;
 
-// The bounds preparation must meet (issue 14): Hausdorff distance (tile
+// The bounds preparation must meet (docs/design.md §5.1): Hausdorff distance (tile
 // units), |relative area change| and |transparency change| (absolute) at each
 // of kFidelityAngles.
 inline constexpr double kMaxPrepareHausdorff = 1e-3;

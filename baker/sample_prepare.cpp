@@ -48,7 +48,7 @@
 //   length of the original polyline. The target edge length comes from the
 //   area; up to two corrective passes bring the count within ~20% of the
 //   target.
-// - Preservation (issue 14, docs/design.md §5.1 and §8.1). The unprotected
+// - Preservation (docs/design.md §5.1 and §8.1). The unprotected
 //   remesher moved thin features (the wicker read 30% more transparent at
 //   normal incidence, the grid 4% more at 70 deg, the brick lost 4% of its
 //   area). Now edges whose faces' normals differ by more than 40 deg are

@@ -1,4 +1,4 @@
-// Preparation that preserves the sample (issue 14; baker/sample_fidelity.h,
+// Preparation that preserves the sample (baker/sample_fidelity.h,
 // docs/design.md §5.1): every bundled sample keeps its geometry, area and
 // transparency at the default preparation; thin holed slabs and slats keep
 // their exact, analytic transparency; a sample the remesher cannot preserve
