@@ -71,8 +71,22 @@ std::string describe(const PackReader& pack) {
     const nlohmann::json& summary = metadata["error_summary"];
     if (summary.is_object() && !summary.empty()) {
       out += "error summary\n";
-      for (const auto& [key, value] : summary.items())
-        out += fmt::format("  {}: {}\n", key, value.dump());
+      for (const auto& [key, value] : summary.items()) {
+        // A table's per-entry errors read as percentages; anything else as JSON.
+        if (value.is_object() && value.contains("median_rel") && value.contains("p95_rel") &&
+            value["median_rel"].is_number() && value["p95_rel"].is_number()) {
+          std::string text = fmt::format("  {}: per-entry error median {:.2f}%, p95 {:.2f}%", key,
+                                         100 * value["median_rel"].get<double>(), 100 * value["p95_rel"].get<double>());
+          if (value.contains("entries") && value["entries"].is_number())
+            text += fmt::format(" ({} entries)", value["entries"].dump());
+          if (value.contains("counts_for_target") && value["counts_for_target"].is_boolean() &&
+              !value["counts_for_target"].get<bool>())
+            text += ", under a tenth of the light: not waited for";
+          out += text + "\n";
+        } else {
+          out += fmt::format("  {}: {}\n", key, value.dump());
+        }
+      }
     } else {
       line("error summary", summary.dump());
     }
