@@ -969,27 +969,24 @@ Result<BsdfTables> bake_bsdf(const PeriodicScene& scene, const GonioOptions& opt
       a.queries = a.lost = a.truncated = 0;
     }
     std::atomic<bool> stop{false};
-    tbb::parallel_for(tbb::blocked_range<uint64_t>(0, gonio.points(), 4), [&](const tbb::blocked_range<uint64_t>& r) {
-      const ScopedFlushDenormals flush;
-      Accumulator& acc = accumulators.local();
-      for (uint64_t k = r.begin(); k != r.end(); ++k) {
-        if (k % kPointsPerInterruptPoll == 0 && (stop.load(std::memory_order_relaxed) || interrupted())) {
-          stop = true;
-          return;
+    // Units [0, count) on all threads, each with its thread's accumulator;
+    // every kPointsPerInterruptPoll units a stop request ends the loop.
+    const auto for_each_unit = [&](uint64_t count, uint64_t grain, const auto& unit) {
+      tbb::parallel_for(tbb::blocked_range<uint64_t>(0, count, grain), [&](const tbb::blocked_range<uint64_t>& r) {
+        const ScopedFlushDenormals flush;
+        Accumulator& acc = accumulators.local();
+        for (uint64_t k = r.begin(); k != r.end(); ++k) {
+          if (k % kPointsPerInterruptPoll == 0 && (stop.load(std::memory_order_relaxed) || interrupted())) {
+            stop = true;
+            return;
+          }
+          unit(k, acc);
         }
-        gonio.trace_point(g, k, acc);
-      }
-    });
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, rows, 8), [&](const tbb::blocked_range<size_t>& r) {
-      const ScopedFlushDenormals flush;
-      Accumulator& acc = accumulators.local();
-      for (size_t row = r.begin(); row != r.end(); ++row) {
-        if (row % kPointsPerInterruptPoll == 0 && (stop.load(std::memory_order_relaxed) || interrupted())) {
-          stop = true;
-          return;
-        }
-        transparency[row] = gonio.trace_transparency(g, row, acc);
-      }
+      });
+    };
+    for_each_unit(gonio.points(), 4, [&](uint64_t k, Accumulator& acc) { gonio.trace_point(g, k, acc); });
+    for_each_unit(rows, 8, [&](uint64_t row, Accumulator& acc) {
+      transparency[size_t(row)] = gonio.trace_transparency(g, size_t(row), acc);
     });
     if (stop || interrupted()) return interrupted_status();
 
