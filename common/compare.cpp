@@ -164,3 +164,81 @@ Status write_error_map(const std::filesystem::path& path, const Image& reference
 }
 
 }  // namespace loom
+
+namespace loom {
+
+Result<std::vector<RegionComparison>> compare_regions(const Image& reference, const Image& test, const Image& ids) {
+  LOOM_RETURN_IF_ERROR(check_comparable(reference, test));
+  if (ids.width() != reference.width() || ids.height() != reference.height())
+    return error("the region ids are {} x {} pixels, the images {} x {}", ids.width(), ids.height(),
+                 reference.width(), reference.height());
+  struct Sum {
+    int64_t pixels = 0;
+    double reference = 0, test = 0;
+  };
+  std::vector<Sum> sums;
+  for (int y = 0; y < reference.height(); ++y)
+    for (int x = 0; x < reference.width(); ++x) {
+      const float label = ids.at(x, y).r;
+      if (!(label >= 1.0f) || !(label < 1e7f) || label != std::floor(label)) continue;
+      const Rgb t = test.at(x, y);
+      if (!is_finite(t)) continue;
+      const auto k = size_t(label);
+      if (sums.size() < k) sums.resize(k);
+      Sum& s = sums[k - 1];
+      ++s.pixels;
+      s.reference += double(reference.at(x, y).mean());
+      s.test += double(t.mean());
+    }
+  std::vector<RegionComparison> out;
+  for (size_t k = 0; k < sums.size(); ++k) {
+    if (sums[k].pixels == 0) continue;
+    RegionComparison r;
+    r.id = int(k + 1);
+    r.pixels = sums[k].pixels;
+    r.reference_mean = sums[k].reference / double(r.pixels);
+    r.test_mean = sums[k].test / double(r.pixels);
+    r.relative_difference = r.reference_mean > 0 ? r.test_mean / r.reference_mean - 1 : kNaN;
+    out.push_back(r);
+  }
+  return out;
+}
+
+Result<BlockErrors> compare_blocks(const Image& reference, const Image& test, int block) {
+  LOOM_RETURN_IF_ERROR(check_comparable(reference, test));
+  if (block < 1) return error("the block side {} is not positive", block);
+  BlockErrors out;
+  out.block = block;
+  const int bw = reference.width() / block, bh = reference.height() / block;
+  std::vector<double> ref_means, test_means;
+  double image_mean = 0;
+  for (int by = 0; by < bh; ++by)
+    for (int bx = 0; bx < bw; ++bx) {
+      double r = 0, t = 0;
+      for (int y = by * block; y < (by + 1) * block; ++y)
+        for (int x = bx * block; x < (bx + 1) * block; ++x) {
+          r += double(reference.at(x, y).mean());
+          const Rgb v = test.at(x, y);
+          t += is_finite(v) ? double(v.mean()) : 0.0;
+        }
+      ref_means.push_back(r);
+      test_means.push_back(t);
+      image_mean += r;
+    }
+  if (ref_means.empty()) return out;
+  image_mean /= double(ref_means.size());
+  std::vector<double> errors;
+  for (size_t i = 0; i < ref_means.size(); ++i)
+    if (ref_means[i] > 0 && ref_means[i] >= 0.01 * image_mean)
+      errors.push_back(std::fabs(test_means[i] / ref_means[i] - 1));
+  out.blocks = int64_t(errors.size());
+  if (errors.empty()) return out;
+  std::sort(errors.begin(), errors.end());
+  auto at = [&](double q) { return errors[std::min(errors.size() - 1, size_t(q * double(errors.size() - 1) + 0.5))]; };
+  out.median = at(0.5);
+  out.p90 = at(0.9);
+  out.max = errors.back();
+  return out;
+}
+
+}  // namespace loom

@@ -88,3 +88,30 @@ Status write_error_map(const std::filesystem::path& path, const Image& reference
                        const Image& test, const ErrorMapRange& range = {});
 
 }  // namespace loom
+
+namespace loom {
+
+// Per-region means: `ids` labels each pixel by its R channel, a whole number k
+// >= 1 for region k (0, or a value that is not whole, such as an edge pixel
+// mixing two ids: no region). For every region with pixels, the mean over its
+// pixels (and channels) of the reference and of the test, and their relative
+// difference test/reference - 1 (NaN for a black reference region).
+struct RegionComparison {
+  int id = 0;
+  int64_t pixels = 0;
+  double reference_mean = 0, test_mean = 0, relative_difference = 0;
+};
+// The error of block means: the images cut into `block` x `block` pixel
+// blocks (partial blocks at the right and bottom left out), |test mean /
+// reference mean - 1| per block whose reference mean is at least 1% of the
+// image's, summarized by its median and 90th percentile.
+struct BlockErrors {
+  int block = 8;
+  int64_t blocks = 0;
+  double median = 0, p90 = 0, max = 0;
+};
+// Errors: sizes differ or the reference is not finite (as compare_images).
+Result<std::vector<RegionComparison>> compare_regions(const Image& reference, const Image& test, const Image& ids);
+Result<BlockErrors> compare_blocks(const Image& reference, const Image& test, int block = 8);
+
+}  // namespace loom
