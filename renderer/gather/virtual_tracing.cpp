@@ -22,8 +22,13 @@ VirtualHit trace_virtual(const TileMap& map, int i, int j, const PeriodicTracer&
   // Enter the slab where the ray reaches its top (from the front) or bottom
   // (from the back), or where it starts if it starts inside; leave it on the
   // other face.
-  const float entry_z = dh < 0 ? micro.z_max() : micro.z_min();
-  const float exit_z = dh < 0 ? micro.z_min() : micro.z_max();
+  // The slab padded by a hair: a face lying on z_max (a flat top, a wire's
+  // upper side) would otherwise sit at the segment's very start, where the
+  // rounding of the mapped entry point can put it behind the ray, which then
+  // sees the sample from inside.
+  const float pad = kSlabPad * std::max(micro.z_max() - micro.z_min(), 1.0f);
+  const float entry_z = dh < 0 ? micro.z_max() + pad : micro.z_min() - pad;
+  const float exit_z = dh < 0 ? micro.z_min() - pad : micro.z_max() + pad;
   const float t_entry = std::max((entry_z - h0) / dh, std::max(ray.tmin, 0.0f));
   const float t_exit = (exit_z - h0) / dh;
   out.t = t_entry;

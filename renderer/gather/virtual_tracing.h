@@ -25,10 +25,14 @@ struct VirtualHit {
   uint32_t queries = 0;            // Embree queries made
 };
 
+// The slab is entered and left this far (times its thickness, at least one
+// tile unit's worth) outside its faces.
+inline constexpr float kSlabPad = 1e-3f;
+
 // Traces `ray` (world; its origin before or inside the slab, tmin honoured)
 // through the slab over tile (i, j) of `map`: from where it enters the slab
-// (its top from the front, its bottom from the back) to where it would leave
-// it on the other face, both points mapped exactly, along the straight
+// (its top from the front, its bottom from the back, padded by kSlabPad) to
+// where it would leave it on the other face, both points mapped exactly, along the straight
 // texture-space segment between them.
 VirtualHit trace_virtual(const TileMap& map, int i, int j, const PeriodicTracer& micro, const Ray& ray);
 

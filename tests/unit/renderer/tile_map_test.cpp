@@ -140,3 +140,79 @@ TEST(TileMap, VirtualRayTracingSeesTheExplicitSurfaceOnATrapezoid) {
 
 }  // namespace
 }  // namespace loom::render
+
+namespace loom::render {
+namespace {
+
+// A square bar along y (x in [0.4, 0.6], z in [-0.05, 0.05]), outward normals,
+// in the slab [-0.05, 0.05]: its top face lies on the slab's top.
+void bar(std::vector<Vec3>& positions, std::vector<uint32_t>& indices) {
+  const float x0 = 0.4f, x1 = 0.6f, z0 = -0.05f, z1 = 0.05f;
+  // Four long faces, each two triangles, corners at y = 0 and y = 1.
+  const std::array<std::array<Vec3, 2>, 4> rims = {{{Vec3(x0, 0, z1), Vec3(x1, 0, z1)},    // top, normal +z
+                                                    {Vec3(x1, 0, z1), Vec3(x1, 0, z0)},    // right, +x
+                                                    {Vec3(x1, 0, z0), Vec3(x0, 0, z0)},    // bottom, -z
+                                                    {Vec3(x0, 0, z0), Vec3(x0, 0, z1)}}};  // left, -x
+  for (const auto& rim : rims) {
+    const auto base = uint32_t(positions.size());
+    positions.push_back(rim[0]);
+    positions.push_back(rim[1]);
+    positions.push_back(rim[1] + Vec3(0, 1, 0));
+    positions.push_back(rim[0] + Vec3(0, 1, 0));
+    // (v1 - v0) x (v2 - v0) = rim x (rim + y) = rim x y: outward for these rims.
+    indices.insert(indices.end(), {base, base + 1, base + 2, base, base + 2, base + 3});
+  }
+}
+
+// Regression: a face lying on the slab's top (a flat top, a wire's upper side)
+// sat at the very start of the traced segment, where the rounding of the
+// mapped entry point put it behind the ray: the ray went on inside the bar and
+// hit its faces from within (a wire grid under a lamp read 7% of the path
+// tracer's radiance). Every ray from above that meets the bar must hit a face
+// turned toward it, the face Embree finds on the explicit form.
+TEST(TileMap, VirtualRayTracingSeesFacesOnTheSlabTop) {
+  std::vector<Vec3> positions;
+  std::vector<uint32_t> indices;
+  bar(positions, indices);
+  auto tracer = PeriodicTracer::build(positions, indices, -0.05f, 0.05f);
+  ASSERT_TRUE(tracer) << tracer.message();
+  // A rectangle: the map is affine there, so both forms place the bar alike.
+  const TileMap map({Vec3(0, 0, 1), Vec3(3, 0, 1), Vec3(3, 2, 1), Vec3(0, 2, 1)}, kM, kN);
+  auto device = RayDevice::create();
+  ASSERT_TRUE(device) << device.message();
+  RayScene explicit_form(*device);
+  std::vector<Vec3> placed;
+  std::vector<uint32_t> placed_indices;
+  for (int j = 0; j < kN; ++j)
+    for (int i = 0; i < kM; ++i) {
+      const auto base = uint32_t(placed.size());
+      for (const Vec3& p : positions) placed.push_back(map.world_from_tile(i, j, p));
+      for (uint32_t k : indices) placed_indices.push_back(base + k);
+    }
+  ASSERT_TRUE(explicit_form.add_triangles(placed, placed_indices));
+  ASSERT_TRUE(explicit_form.commit());
+  Rng rng(5);
+  int hits = 0, facing = 0, agree = 0;
+  for (int k = 0; k < 2000; ++k) {
+    const int i = 1, j = int(rng.uniform_below(kN));  // the middle column: away from the quad's sides
+    const Vec3 target = map.world_from_tile(i, j, Vec3(0.3f + 0.4f * rng.uniform(), 0.1f + 0.8f * rng.uniform(), 0));
+    const Vec3 eye(1.5f + 2 * (rng.uniform() - 0.5f), 1 + 2 * (rng.uniform() - 0.5f), 3);
+    Ray ray;
+    ray.origin = eye;
+    ray.dir = normalize(target - eye);
+    const VirtualHit h = trace_virtual(map, i, j, *tracer, ray);
+    if (h.end != TraceEnd::kHit) continue;
+    ++hits;
+    if (dot(h.normal, ray.dir) < 0) ++facing;
+    const Hit reference = explicit_form.intersect(ray);
+    if (reference.valid() && reference.prim_id % uint32_t(indices.size() / 3) == h.triangle) ++agree;
+  }
+  std::printf("bar on the slab top: %d hits, %d on a face turned toward the ray, %d on Embree's triangle\n", hits,
+              facing, agree);
+  ASSERT_GT(hits, 500);
+  EXPECT_EQ(facing, hits);
+  EXPECT_GE(double(agree), 0.99 * double(hits));
+}
+
+}  // namespace
+}  // namespace loom::render
