@@ -179,8 +179,10 @@ Result<std::vector<RegionComparison>> compare_regions(const Image& reference, co
   std::vector<Sum> sums;
   for (int y = 0; y < reference.height(); ++y)
     for (int x = 0; x < reference.width(); ++x) {
-      const float label = ids.at(x, y).r;
-      if (!(label >= 1.0f) || !(label < 1e7f) || label != std::floor(label)) continue;
+      const float label = ids.at(x, y).r, square = ids.at(x, y).g;
+      if (!(label >= 1.0f) || !(label < 1e3f) || label != std::floor(label)) continue;
+      // A pixel averaging ids 8 and 10 reads 9 in R but not 81 in G.
+      if (!(std::fabs(square - label * label) <= 1e-4f * label * label)) continue;
       const Rgb t = test.at(x, y);
       if (!is_finite(t)) continue;
       const auto k = size_t(label);

@@ -92,8 +92,9 @@ Status write_error_map(const std::filesystem::path& path, const Image& reference
 namespace loom {
 
 // Per-region means: `ids` labels each pixel by its R channel, a whole number k
-// >= 1 for region k (0, or a value that is not whole, such as an edge pixel
-// mixing two ids: no region). For every region with pixels, the mean over its
+// in [1, 999] for region k, with k^2 in its G channel (0, a value that is not
+// whole, or a G that is not R^2, such as an edge pixel averaging two ids: no
+// region). For every region with pixels, the mean over its
 // pixels (and channels) of the reference and of the test, and their relative
 // difference test/reference - 1 (NaN for a black reference region).
 struct RegionComparison {

@@ -49,7 +49,8 @@ int main(int argc, char** argv) {
                  "less, then blue, yellow, white at 100% or more; magenta: non-finite test pixel");
   app.add_option("--regions", options.regions,
                  "Also the mean of each region, reference against test: an EXR (the images' size)\n"
-                 "whose R channel is a whole number k >= 1 for region k, 0 or fractional for none\n"
+                 "whose R channel is a whole number k in 1..999 for region k and G is k^2 (else no\n"
+                 "region: an edge pixel averaging two ids fails the square)\n"
                  "(tools/regions renders one per scene object); and the error of 8x8-pixel block\n"
                  "means (median, 90th percentile, largest)");
   try {

@@ -198,3 +198,55 @@ TEST(ErrorMap, PixelsCarryTheirRelativeError) {
 
 }  // namespace
 }  // namespace loom
+
+namespace loom {
+namespace {
+
+// Region means: two regions and an edge pixel that averages ids 1 and 3 (R = 2,
+// G = 5, not 4: no region), against hand-computed means.
+TEST(CompareRegions, MeansPerRegionAndEdgePixelsLeftOut) {
+  Image ref(4, 1), test(4, 1), ids(4, 1);
+  ref.at(0, 0) = Rgb(1.0f);
+  test.at(0, 0) = Rgb(1.1f);  // region 1
+  ref.at(1, 0) = Rgb(3.0f);
+  test.at(1, 0) = Rgb(2.9f);  // region 1
+  ref.at(2, 0) = Rgb(2.0f);
+  test.at(2, 0) = Rgb(1.0f);  // region 2
+  ref.at(3, 0) = Rgb(5.0f);
+  test.at(3, 0) = Rgb(0.0f);  // an edge pixel
+  ids.at(0, 0) = Rgb(1, 1, 0);
+  ids.at(1, 0) = Rgb(1, 1, 0);
+  ids.at(2, 0) = Rgb(2, 4, 0);
+  ids.at(3, 0) = Rgb(2, 5, 0);
+  auto rows = compare_regions(ref, test, ids);
+  ASSERT_TRUE(rows) << rows.message();
+  ASSERT_EQ(rows->size(), 2u);
+  EXPECT_EQ((*rows)[0].id, 1);
+  EXPECT_EQ((*rows)[0].pixels, 2);
+  EXPECT_NEAR((*rows)[0].reference_mean, 2.0, 1e-6);
+  EXPECT_NEAR((*rows)[0].test_mean, 2.0, 1e-6);
+  EXPECT_NEAR((*rows)[0].relative_difference, 0.0, 1e-6);
+  EXPECT_EQ((*rows)[1].id, 2);
+  EXPECT_EQ((*rows)[1].pixels, 1);
+  EXPECT_NEAR((*rows)[1].relative_difference, -0.5, 1e-6);
+  Image small(3, 1);
+  EXPECT_FALSE(compare_regions(ref, test, small));
+}
+
+// Block errors: a 16 x 8 image, two 8 x 8 blocks, one 10% high, one exact.
+TEST(CompareRegions, BlockErrors) {
+  Image ref(16, 8), test(16, 8);
+  for (int y = 0; y < 8; ++y)
+    for (int x = 0; x < 16; ++x) {
+      ref.at(x, y) = Rgb(1.0f);
+      test.at(x, y) = Rgb(x < 8 ? 1.1f : 1.0f);
+    }
+  auto b = compare_blocks(ref, test);
+  ASSERT_TRUE(b) << b.message();
+  EXPECT_EQ(b->blocks, 2);
+  EXPECT_NEAR(b->max, 0.1, 1e-5);
+  EXPECT_NEAR(b->p90, 0.1, 1e-5);
+}
+
+}  // namespace
+}  // namespace loom
