@@ -1,12 +1,14 @@
 #include "renderer/radiosity/patch_scene.h"
 
 #include <cmath>
+#include <limits>
 #include <map>
 #include <utility>
 
 #include "formats/mesh_io.h"
 #include "common/stats.h"
 #include "renderer/explicit_scene.h"
+#include "renderer/radiosity/contacts.h"
 #include "renderer/radiosity/radiosity.h"
 
 namespace loom::render {
@@ -147,6 +149,22 @@ Result<InitialPatches> make_initial_patches(const Scene& scene, const RadiosityO
     }
     return out;
   }
+  // Plain quads are cut where other quads meet them (renderer/radiosity/contacts.h).
+  std::vector<Quad> contact_quads;
+  float scale = 0;
+  {
+    constexpr float kInf = std::numeric_limits<float>::infinity();
+    Vec3 lo(kInf, kInf, kInf), hi(-kInf, -kInf, -kInf);
+    for (const SceneObject& obj : scene.objects)
+      if (obj.type == ObjectType::kQuad) {
+        contact_quads.push_back(obj.vertices);
+        for (const Vec3& v : obj.vertices) {
+          lo = min(lo, v);
+          hi = max(hi, v);
+        }
+      }
+    if (!contact_quads.empty()) scale = length(hi - lo);
+  }
   for (const SceneObject& obj : scene.objects) {
     if (obj.type == ObjectType::kMesh) {
       if (obj.material >= 0 && size_t(obj.material) >= scene.materials.size())
@@ -199,7 +217,10 @@ Result<InitialPatches> make_initial_patches(const Scene& scene, const RadiosityO
     if (obj.material < 0 || size_t(obj.material) >= scene.materials.size())
       return error("{}: {}: a plain quad needs a material for --method radiosity", source, obj.location);
     const SceneMaterial& m = scene.materials[size_t(obj.material)];
-    add_patch(obj.vertices, false, -1, m.albedo, Rgb(), m.emission);
+    const std::vector<Quad> pieces =
+        split_at_contacts(obj.vertices, contact_quads, kContactTolerance * scale, kContactMinWidth * scale);
+    LOOM_RETURN_IF_ERROR(plan(pieces.size() - 1, 1, obj.location));
+    for (const Quad& piece : pieces) add_patch(piece, false, -1, m.albedo, Rgb(), m.emission);
   }
   return out;
 }

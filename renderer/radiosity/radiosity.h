@@ -39,7 +39,8 @@
 namespace loom::render {
 
 // How a link's unoccluded transfer is computed, from the emitter's four quadrants
-// to four points of the receiver:
+// to points of the receiver (4, 16 or 64 with the polygon rule, the quadrant
+// centres with the disk rule):
 // - kPolygon: the exact form factor from each point to each quadrant (Lambert's
 //   formula, clipped to the point's side of its plane). Exact for unoccluded
 //   points, never above 1, and close pairs (patches sharing an edge) are right.

@@ -49,9 +49,20 @@ double RadiositySolver::link_power(uint32_t receiver, const Link& link) const {
 
 // Adds `link` to `receiver`, or replaces it by finer links while the oracle asks;
 // the larger element is split. Returns whether anything was refined.
+bool RadiositySolver::needs_refinement(uint32_t receiver, const Link& link, double threshold) const {
+  if (!(threshold > 0)) return false;
+  const double power = link_power(receiver, link);
+  if (power > threshold) return true;
+  // A link whose transfer differs much between the receiver's quadrants pushes
+  // its children light that belongs elsewhere (an emitter above one corner of
+  // a large receiver): refined while it carries a noticeable part of the bound.
+  const auto [lo, hi] = std::minmax_element(link.share.begin(), link.share.end());
+  return *hi - *lo > kShareSpread && power > kShareSpreadPower * threshold;
+}
+
 bool RadiositySolver::refine_into(uint32_t receiver, Link link, double threshold) {
   if (link.is_zero() || interrupted()) return false;
-  if (threshold > 0 && link_power(receiver, link) > threshold) {
+  if (needs_refinement(receiver, link, threshold)) {
     const uint32_t emitter = link.emitter;
     const bool emitter_first = nodes_[emitter].area >= nodes_[receiver].area;
     const bool can_r = splittable(receiver), can_e = splittable(emitter);
@@ -81,7 +92,7 @@ bool RadiositySolver::refine_all(double threshold) {
     std::vector<Link> old;
     old.swap(links[n]);
     for (const Link& link : old) {
-      if (threshold > 0 && link_power(n, link) > threshold && (splittable(n) || splittable(link.emitter)))
+      if (needs_refinement(n, link, threshold) && (splittable(n) || splittable(link.emitter)))
         refined |= refine_into(n, link, threshold);
       else
         links[n].push_back(link);

@@ -21,11 +21,22 @@ namespace loom::render {
 
 void RadiositySolver::gather() {
   gathered.assign(rad_.size(), Rgb());
+  // Room for the quadrant deviations of every node with children and links.
+  deviation_offset.assign(nodes_.size(), -1);
+  size_t deviation_size = 0;
+  for (size_t n = 0; n < nodes_.size(); ++n)
+    if (nodes_[n].first_child >= 0 && !links[n].empty()) {
+      deviation_offset[n] = int64_t(deviation_size);
+      deviation_size += 4 * 2 * size_t(nodes_[n].bins);
+    }
+  deviation.assign(deviation_size, Rgb());
   tbb::parallel_for(tbb::blocked_range<size_t>(0, nodes_.size()), [&](const tbb::blocked_range<size_t>& range) {
     if (interrupted()) return;
     for (size_t n = range.begin(); n != range.end(); ++n) {
       const Node& node = nodes_[n];
       Rgb* g = &gathered[node.offset];
+      Rgb* dev = deviation_offset[n] >= 0 ? &deviation[size_t(deviation_offset[n])] : nullptr;
+      const size_t values = 2 * size_t(node.bins);
       for (const Link& link : links[n]) {
         const Node& e = nodes_[link.emitter];
         for (int b = 0; b < 2; ++b) {
@@ -43,6 +54,12 @@ void RadiositySolver::gather() {
           }
           g[link.r_bin] += in[0];
           g[size_t(node.bins) + link.r_bin] += in[1];
+          if (dev)
+            for (size_t q = 0; q < 4; ++q) {
+              const float d = link.share[q] - 1.0f;
+              dev[q * values + link.r_bin] += in[0] * d;
+              dev[q * values + size_t(node.bins) + link.r_bin] += in[1] * d;
+            }
         }
       }
     }
@@ -120,9 +137,17 @@ void RadiositySolver::push_pull(uint32_t n, const Rgb* from_above, float floor, 
   std::vector<Rgb> sum(values);
   float area = 0;
   std::array<Rgb, 2> exitance{};
+  const Rgb* dev = deviation_offset[n] >= 0 ? &deviation[size_t(deviation_offset[n])] : nullptr;
+  std::vector<Rgb> hq(dev ? values : 0);
   for (uint32_t q = 0; q < 4; ++q) {
     const auto child = uint32_t(nodes_[n].first_child) + q;
-    push_pull(child, h.data(), floor, change);
+    if (dev) {
+      // The child's own share of this node's links (transfer.h, RadiosityLink::share).
+      for (size_t k = 0; k < values; ++k) hq[k] = h[k] + dev[q * values + k];
+      push_pull(child, hq.data(), floor, change);
+    } else {
+      push_pull(child, h.data(), floor, change);
+    }
     const float a = nodes_[child].area;
     const Rgb* l = &rad_[nodes_[child].offset];
     for (size_t k = 0; k < values; ++k) sum[k] += l[k] * a;

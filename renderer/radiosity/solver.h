@@ -40,6 +40,10 @@ class RadiositySolver {
 
   std::vector<std::vector<Link>> links;
   std::vector<Rgb> gathered;  // per node at Node::offset, like the radiances
+  // Per node with children and links: what each child quadrant's share of the
+  // links adds to `gathered` (4 x 2 x bins values at deviation_offset, -1: none).
+  std::vector<Rgb> deviation;
+  std::vector<int64_t> deviation_offset;
   uint64_t visibility_rays = 0;
 
   const RadiosityTexture* texture_of(const Node& n) const {
@@ -72,8 +76,9 @@ class RadiositySolver {
   }
 
   // transfer.cpp
-  // The unoccluded transfer from the emitter's four quadrants to the receiver's
-  // four quadrant centres, times the visibility fraction.
+  // The unoccluded transfer from the emitter's four quadrants to points of the
+  // receiver (4, 16 or 64 by distance), times the visibility fraction, and the
+  // link's shares per receiver quadrant.
   Link make_link(uint32_t receiver, uint32_t emitter);
 
   // refinement.cpp
@@ -81,6 +86,10 @@ class RadiositySolver {
   void split(uint32_t n);
   // BFA: the power the link carries onto its receiver, in W (largest channel).
   double link_power(uint32_t receiver, const Link& link) const;
+  // The oracle: the link's power exceeds `threshold`, or its shares across the
+  // receiver's quadrants spread by more than kShareSpread while it carries more
+  // than kShareSpreadPower of the threshold.
+  bool needs_refinement(uint32_t receiver, const Link& link, double threshold) const;
   // Adds `link` to `receiver`, or replaces it by finer links while the oracle asks;
   // the larger element is split. Returns whether anything was refined.
   bool refine_into(uint32_t receiver, Link link, double threshold);
@@ -93,7 +102,8 @@ class RadiositySolver {
   // A leaf's outgoing radiance from the irradiance h arriving per side and bin.
   void shade(uint32_t n, const Rgb* h);
   std::array<Rgb, 2> exitance_of(uint32_t n) const;
-  // Pushes gathered irradiance down unchanged (per side and incident bin), pulls
+  // Pushes gathered irradiance down (per side and incident bin; each child its
+  // quadrant's share of the node's links), pulls
   // radiance up as the area-weighted mean. `change` collects the leaves'
   // relative change of exitance.
   void push_pull(uint32_t n, const Rgb* from_above, float floor, double& change);

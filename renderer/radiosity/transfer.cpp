@@ -1,15 +1,57 @@
 // Step 3, the transfer of one link (renderer/radiosity/transfer.h).
 #include <cmath>
+#include <vector>
 
 #include "renderer/radiosity/form_factor.h"
 #include "renderer/radiosity/solver.h"
 #include "renderer/ray_offset.h"
 
 namespace loom::render {
+namespace {
+
+// Receiver points for the transfer: the node's quadrant centres (depth 0), or
+// theirs recursively (4^(depth+1) points), each with its share of the area.
+// Each point also names the node's quadrant it lies in (`top`, or its own
+// quadrant at the first level).
+struct ReceiverPoint {
+  Quadrant at;
+  int quadrant = 0;
+};
+void receiver_points(RadiosityNode n, int depth, float weight, int top, std::vector<ReceiverPoint>& out) {
+  for (int q = 0; q < 4; ++q) {
+    const Quadrant qd = quadrant_of(n, q);
+    const int quadrant = top < 0 ? q : top;
+    if (depth == 0) {
+      out.push_back({{qd.u, qd.v, weight * qd.weight}, quadrant});
+      continue;
+    }
+    RadiosityNode sub = n;
+    sub.size = 0.5f * n.size;
+    sub.u0 = n.u0 + float(q & 1) * sub.size;
+    sub.v0 = n.v0 + float(q >> 1) * sub.size;
+    receiver_points(sub, depth - 1, weight * qd.weight, quadrant, out);
+  }
+}
+
+// How finely a receiver is sampled: the point-to-polygon form factor peaks
+// where the receiver is nearest the emitter, so its mean over the receiver is
+// not its mean over four points once the receiver is about as wide as the two
+// are apart (two unit squares facing at distance 1: +4.0% from four points,
+// +1.0% from 16, +0.2% from 64; sharing an edge at 90 degrees: -1.0%, -0.2%,
+// -0.06%).
+int receiver_depth(const RadiosityNode& r, Vec3 receiver_centre, Vec3 emitter_centre) {
+  const float distance = length(emitter_centre - receiver_centre);
+  const float width = std::sqrt(r.area);
+  if (!(distance > 0) || width >= distance) return 2;
+  return width >= 0.35f * distance ? 1 : 0;
+}
+
+}  // namespace
 
 // The unoccluded transfer from the emitter's four quadrants to the receiver's
-// four quadrant centres (exact point-to-polygon form factors, or the disk
-// approximation of docs/design.md §6), times the visibility fraction.
+// points (exact point-to-polygon form factors at 4, 16 or 64 points, or the
+// disk approximation of docs/design.md §6 at the quadrant centres), times the
+// visibility fraction; the shares from what lands on each receiver quadrant.
 RadiositySolver::Link RadiositySolver::make_link(uint32_t receiver, uint32_t emitter) {
   const Node& r = nodes_[receiver];
   const Node& e = nodes_[emitter];
@@ -25,14 +67,26 @@ RadiositySolver::Link RadiositySolver::make_link(uint32_t receiver, uint32_t emi
       cells[size_t(ei)] = {bilerp(eq, u0, v0), bilerp(eq, u0 + h, v0), bilerp(eq, u0 + h, v0 + h),
                            bilerp(eq, u0, v0 + h)};
     }
-  for (int ri = 0; ri < 4; ++ri) {
-    const Quadrant rqd = quadrant_of(r, ri);
+  std::vector<ReceiverPoint> points;
+  const int depth =
+      options_.form_factors == FormFactorRule::kPolygon ? receiver_depth(r, centroid(r), centroid(e)) : 0;
+  receiver_points(r, depth, 1.0f, -1, points);
+  // The unoccluded transfer landing on each receiver quadrant (summed over
+  // classes), for the link's shares.
+  std::array<float, 4> landing{}, quadrant_weight{};
+  for (int q = 0; q < 4; ++q) quadrant_weight[size_t(q)] = quadrant_of(r, q).weight;
+  for (const ReceiverPoint& point : points) {
+    const Quadrant& rqd = point.at;
     const Vec3 x = bilerp(rq, rqd.u, rqd.v);
+    float& land = landing[size_t(point.quadrant)];
     if (options_.form_factors == FormFactorRule::kPolygon) {
       const int b = dot(e.normal, x - e.corners[0]) >= 0 ? 0 : 1;
       for (int ei = 0; ei < 4; ++ei) {
-        link.transfer[ei][0][b] += rqd.weight * point_polygon_form_factor(x, r.normal, cells[size_t(ei)]);
-        link.transfer[ei][1][b] += rqd.weight * point_polygon_form_factor(x, -r.normal, cells[size_t(ei)]);
+        const float front = rqd.weight * point_polygon_form_factor(x, r.normal, cells[size_t(ei)]);
+        const float back = rqd.weight * point_polygon_form_factor(x, -r.normal, cells[size_t(ei)]);
+        link.transfer[ei][0][b] += front;
+        link.transfer[ei][1][b] += back;
+        land += front + back;
       }
       continue;
     }
@@ -49,8 +103,15 @@ RadiositySolver::Link RadiositySolver::make_link(uint32_t receiver, uint32_t emi
       if (cos_r == 0 || cos_e == 0) continue;
       const float value = disk_area * std::fabs(cos_r) * std::fabs(cos_e) / (kPi * r2 + disk_area);
       link.transfer[ei][cos_r > 0 ? 0 : 1][cos_e > 0 ? 0 : 1] += rqd.weight * value;
+      land += rqd.weight * value;
     }
   }
+  // Shares: each quadrant's mean transfer over the node's mean (their
+  // area-weighted mean is 1).
+  const float total = landing[0] + landing[1] + landing[2] + landing[3];
+  if (total > 0)
+    for (int q = 0; q < 4; ++q)
+      link.share[size_t(q)] = quadrant_weight[size_t(q)] > 0 ? landing[size_t(q)] / (quadrant_weight[size_t(q)] * total) : 1.0f;
   if (link.is_zero()) return link;
   const Vec3 dc = centroid(e) - centroid(r);
   link.r_bin = uint16_t(bin_toward(r, dc));

@@ -1,8 +1,9 @@
 // Step 3 of hierarchical radiosity (paper §3, Fig. 4b; docs/design.md §6), the
 // transfer: a link carries light from an emitter element to the receiver that
 // holds it. For up to four disks of the emitter (its quadrants, whose
-// sub-patches' own radiance is read once they exist) and four points of the
-// receiver, the unoccluded transfer from each emitter quadrant is the exact
+// sub-patches' own radiance is read once they exist) and 4, 16 or 64 points of
+// the receiver (more the nearer the two are for the receiver's width), the
+// unoccluded transfer from each emitter quadrant is the exact
 // point-to-polygon form factor (renderer/radiosity/form_factor.h) by default,
 // or the disk approximation A cos cos / (pi r^2 + A) on request
 // (FormFactorRule), kept per (receiver side, emitter side) class and times a
@@ -12,6 +13,7 @@
 // the emitter.
 #pragma once
 
+#include <array>
 #include <cstdint>
 
 namespace loom::render {
@@ -27,6 +29,11 @@ struct RadiosityLink {
   // seen only by the oracle.
   float hidden[2][2] = {};
   bool through_holes = false;  // some visibility ray crossed a textured patch
+  // Per receiver quadrant ((u, v) order, as its children), the quadrant's mean
+  // unoccluded transfer over the receiver's mean (area-weighted mean 1): when
+  // the receiver has children, each child is pushed its own quadrant's share
+  // of the light the link brings, not the receiver's mean.
+  std::array<float, 4> share{1.0f, 1.0f, 1.0f, 1.0f};
   float total(int a, int b) const {
     return transfer[0][a][b] + transfer[1][a][b] + transfer[2][a][b] + transfer[3][a][b];
   }
@@ -37,6 +44,10 @@ struct RadiosityLink {
     return true;
   }
 };
+
+// The oracle's variation rule (RadiositySolver::needs_refinement).
+inline constexpr float kShareSpread = 0.5f;
+inline constexpr double kShareSpreadPower = 0.1;
 
 // Links between elements whose depths sum to less than this are refined on their
 // unoccluded transfer when no visibility ray gets through.

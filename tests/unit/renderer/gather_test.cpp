@@ -821,7 +821,11 @@ TEST(GatherSeams, LargeEpsGatherShowsSeamsSmallRemovesThem) {
               seconds_since(t0));
   ASSERT_GT(m[0].boundary_pairs, 100);
   ASSERT_GT(m[0].interior_pairs, 100);
-  EXPECT_EQ(m[0].list_mean, 0.0) << "eps_gather 10: nothing can vary by 10 times a leaf's irradiance";
+  // eps_gather 10: next to nothing varies by 10 times a leaf's irradiance. Not
+  // nothing: a leaf on the shadow's edge whose every visibility ray toward the
+  // lamp was blocked in the solution (irradiance 0.0038, the scene's floor
+  // 0.0041) is lit at one of its sample points (0.055); measured 0.027 a leaf.
+  EXPECT_LT(m[0].list_mean, 0.05) << "eps_gather 10 put elements on the lists";
   EXPECT_GT(m[1].list_mean, 0.0);
   // Pairs across leaves lie where the quadtree is fine, where the light varies,
   // so even a seam-free image has a ratio above 1: the control's (measured 1.41).

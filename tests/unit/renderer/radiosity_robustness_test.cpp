@@ -121,7 +121,9 @@ DarkSide dark_side(const RadiositySolution& sol, const RadiosityLeaf& leaf) {
 TEST(RadiosityRobustness, NoLightLeaksPastATJunction) {
   const Scene scene = parse_or_die(t_junction_scene());
   const RadiositySolution sol = solve_or_die(scene, robust_options(1e-4));
-  ASSERT_EQ(sol.patch_count(), 9u);
+  // The floor, ceiling, front and back are cut where the divider meets them
+  // (renderer/radiosity/contacts.h): 9 quads, 13 initial patches.
+  ASSERT_EQ(sol.patch_count(), 13u);
   EXPECT_EQ(count_bad_leaves(sol), 0);
   double worst_dark = 0, dark_power = 0, lit_min = 1e30;
   size_t dark = 0, leaking = 0;
@@ -132,7 +134,7 @@ TEST(RadiosityRobustness, NoLightLeaksPastATJunction) {
       if (d.irradiance > 0) ++leaking;
       worst_dark = std::max(worst_dark, d.irradiance);
       dark_power += d.irradiance * double(leaf.area);
-    } else if (leaf.root < 6 && centroid(leaf).x < 1.0f - 1e-5f) {
+    } else if (sol.nodes()[leaf.root].emitted_exitance.is_black() && centroid(leaf).x < 1.0f - 1e-5f) {
       // Inner sides of the lit compartment's walls all see the light or lit walls.
       lit_min = std::min(lit_min, double(std::max(leaf.irradiance_front.max_component(),
                                                    leaf.irradiance_back.max_component())));
@@ -193,7 +195,11 @@ std::string small_patches_scene() {
 TEST(RadiosityRobustness, TinyAndSliverPatchesStayFiniteAndBounded) {
   const Scene scene = parse_or_die(small_patches_scene());
   const RadiositySolution sol = solve_or_die(scene, robust_options(1e-4));
-  ASSERT_EQ(sol.patch_count(), 12u);
+  // 12 quads; the floor and the flat sliver are cut where the standing sliver
+  // meets them (renderer/radiosity/contacts.h).
+  ASSERT_EQ(sol.patch_count(), 14u);
+  // The small patches: those of less than a hundredth of a square unit.
+  auto small = [&](size_t p) { return sol.nodes()[p].area < 0.01f; };
   EXPECT_EQ(count_bad_leaves(sol), 0);
   const double radiance_bound = double(kSmallLe) / (1.0 - double(kSmallMaxAlbedo));
   double max_radiance = 0, max_irradiance = 0, max_small_irradiance = 0;
@@ -201,7 +207,7 @@ TEST(RadiosityRobustness, TinyAndSliverPatchesStayFiniteAndBounded) {
     max_radiance = std::max({max_radiance, double(l.radiance_front.max_component()), double(l.radiance_back.max_component())});
     const double e = double(std::max(l.irradiance_front.max_component(), l.irradiance_back.max_component()));
     max_irradiance = std::max(max_irradiance, e);
-    if (l.root >= 7) max_small_irradiance = std::max(max_small_irradiance, e);
+    if (small(l.root)) max_small_irradiance = std::max(max_small_irradiance, e);
   }
   std::printf("tiny/sliver: %zu leaves, max radiance %.4g (bound %.4g), max irradiance %.4g (bound pi Lmax = %.4g, "
               "small patches %.4g, pi Le = %.4g), %d sweeps, %.2f s\n",
@@ -213,7 +219,8 @@ TEST(RadiosityRobustness, TinyAndSliverPatchesStayFiniteAndBounded) {
   EXPECT_LE(max_irradiance, kPiD * max_radiance * (1 + 1e-5));
   // Every small patch faces the light or a lit wall: it is lit, and by no more
   // than a hemisphere of the brightest surface.
-  for (size_t p = 7; p < sol.patch_count(); ++p) {
+  for (size_t p = 0; p < sol.patch_count(); ++p) {
+    if (!small(p)) continue;
     const Rgb front = sol.patch_radiance(p, 0), back = sol.patch_radiance(p, 1);
     EXPECT_GT(std::max(front.max_component(), back.max_component()), 0.0f) << "patch " << p;
   }
@@ -251,11 +258,14 @@ TouchingResult solve_touching(bool middle, int max_depth) {
   o.max_depth = max_depth;
   const RadiositySolution sol = solve_or_die(scene, o);
   TouchingResult r;
-  if (sol.patch_count() != 2) return r;
+  // The T's emitter stands on the floor's interior: the floor is cut there
+  // (renderer/radiosity/contacts.h), two patches; the L's floor is one.
+  const size_t floor_patches = middle ? 2 : 1;
+  if (sol.patch_count() != floor_patches + 1) return r;
   r.bad = count_bad_leaves(sol);
   double area = 0;
   for (const RadiosityLeaf& l : sol.leaves()) {
-    if (l.root != 0) continue;
+    if (l.root >= floor_patches) continue;
     ++r.leaves;
     const double e = double(l.irradiance_front.max_component()) / (kPiD * double(kTouchLe));
     r.worst_ratio = std::max(r.worst_ratio, e);
@@ -299,13 +309,15 @@ TEST(RadiosityRobustness, EmitterTouchingItsReceiverStaysBelowAHemisphere) {
 // physical bound at a 90 degree hinge: a point at distance s from a perpendicular
 // half-plane of radiance Le receives pi Le (1 - s / sqrt(s^2 + h^2)) / 2 <= pi Le / 2
 // (the half-plane's form factor is below 1/2), so no floor leaf may exceed 0.5 pi Le.
-// The solver gives 0.46 pi Le at max_depth 3 but 0.64 pi Le at max_depth 6 and 9
-// (eps 1e-4) on the leaves along the hinge, while the floor's mean stays right
-// (0.2002 against 0.2000). Each point-to-polygon form factor is exact (at most
-// 0.497 from the hinge leaves' points); the excess comes from mixing levels: a leaf
-// inherits the links its parent holds, evaluated at the parent's four points, some
-// of which sit closer to part of the emitter than the leaf's own. The BFA oracle
-// does not refine them (they carry little power), so the error is local.
+// The solver gives 0.45 pi Le at max_depth 3 but 0.54 at max_depth 6 and 0.60 at 9
+// (eps 1e-4; 0.64 at both before links pushed each child its own quadrant's
+// share and the oracle refined links of uneven shares) on the leaves along the
+// hinge, while the floor's mean stays right (0.2002 against 0.2000). Each
+// point-to-polygon form factor is exact (at most 0.497 from the hinge leaves'
+// points); the excess comes from mixing levels: a leaf inherits the links its
+// ancestors hold, evaluated over their quadrants, some of whose points sit
+// closer to part of the emitter than the leaf's own. The links left carry too
+// little power for either rule of the oracle, so the error is local.
 TEST(RadiosityRobustness, DISABLED_EmitterAtAHingeStaysBelowAHalfPlane) {
   for (const int depth : {3, 6, 9}) {
     const TouchingResult r = solve_touching(false, depth);
@@ -368,7 +380,7 @@ TEST(RadiosityRobustness, HugeEpsRefinesNothingAndCreatesNoEnergy) {
   const Scene scene = parse_or_die(t_junction_scene());
   RadiosityOptions o = robust_options(1.0);
   const RadiositySolution sol = solve_or_die(scene, o);
-  ASSERT_EQ(sol.patch_count(), 9u);
+  ASSERT_EQ(sol.patch_count(), 13u);  // 9 quads, cut at the divider
   const std::vector<RadiosityLeaf> leaves = sol.leaves();
   EXPECT_EQ(leaves.size(), sol.patch_count());
   EXPECT_EQ(sol.nodes().size(), sol.patch_count());
@@ -407,7 +419,8 @@ TEST(RadiosityRobustness, MoreSweepsDoNotGrowTheSolution) {
   o.iterations = kK + 20;
   const RadiositySolution b = solve_or_die(scene, o);
   ASSERT_EQ(a.iterations, kK);
-  ASSERT_EQ(b.iterations, kK + 20);
+  // K + 20 sweeps, or fewer when a sweep changed nothing at all (a float fixed point).
+  ASSERT_TRUE(b.iterations == kK + 20 || (b.iterations > kK && b.max_change == 0)) << b.iterations;
   EXPECT_TRUE(std::isfinite(a.max_change));
   EXPECT_TRUE(std::isfinite(b.max_change));
   const std::vector<RadiosityLeaf> la = a.leaves(), lb = b.leaves();

@@ -1,0 +1,42 @@
+// Splitting plain quads where another surface meets them (docs/design.md §6,
+// "Contacts"): a wall that ends on another wall's face, or passes through
+// it, divides that face into parts that see different halves of the scene.
+// An element of the hierarchy that straddles the line averages a lit part
+// with a dark one, and a power-based oracle does not split it: the light of
+// the lit side is read too dark from everywhere, and the gathering inherits
+// it. So before the solve the quad is cut along every such line that crosses
+// it from one side to the opposite one, making the contact an edge between
+// initial patches (the classic remedy: split polygons along their
+// intersections).
+#pragma once
+
+#include <array>
+#include <vector>
+
+#include "common/math.h"
+
+namespace loom::render {
+
+using Quad = std::array<Vec3, 4>;
+
+// The tolerance and narrowest piece make_initial_patches uses, times the
+// scene's bounding-box diagonal.
+inline constexpr float kContactTolerance = 1e-5f;
+inline constexpr float kContactMinWidth = 1e-3f;
+// Cuts stop once a quad is in this many pieces.
+inline constexpr size_t kMaxContactPieces = 64;
+
+// `quad` (planar, convex, corners in order) cut along the lines where the
+// surfaces `others` (quads, corners in order; triangles repeat their last
+// corner) meet its plane inside it (segments on one line that overlap or
+// touch count as one: a wall built of two quads): a cut is kept when it crosses the quad (or
+// a piece of it cut before) from one side to the opposite side, so that both
+// parts stay convex quads, and when neither part is thinner than `min_width`
+// (world units). Lines along the quad's own sides (a hinge) are not cuts. The
+// pieces keep the quad's winding and plane; their areas sum to the quad's.
+// At most kMaxContactPieces pieces. `tolerance` (world units) is how far from the plane a corner may lie and
+// still count as on it.
+std::vector<Quad> split_at_contacts(const Quad& quad, const std::vector<Quad>& others, float tolerance,
+                                    float min_width);
+
+}  // namespace loom::render
