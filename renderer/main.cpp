@@ -35,6 +35,7 @@ struct Options {
   int spp = 0;  // 0: the method's default (path 16, gather 9)
   double eps_gather = 0.1;
   int gather_rays = 1;
+  int self_shadow_rays = 2;
   int levels = 0;
   bool no_self_shadow = false;
   bool no_interreflection = false;
@@ -138,6 +139,7 @@ int run(const Options& opt) {
       go.spp = opt.spp > 0 ? opt.spp : 9;
       go.eps_gather = opt.eps_gather;
       go.gather_rays = opt.gather_rays;
+      go.self_shadow_rays = opt.self_shadow_rays;
       go.levels = opt.levels;
       go.self_shadow = !opt.no_self_shadow;
       go.interreflection = !opt.no_interreflection;
@@ -264,6 +266,12 @@ int main(int argc, char** argv) {
                              "virtual ray tracing below",
                              loom::kPackMaxLevels))
       ->check(CLI::Range(0, loom::kPackMaxLevels));
+  app.add_option("--self-shadow-rays", opt.self_shadow_rays,
+                 fmt::format("Gather: occlusion rays per virtually ray traced hit for the light interpolated "
+                             "from its leaf (1..{}, default 2; light from the gathering list, emitters included, "
+                             "gets one per ray)",
+                             lr::kMaxSelfShadowRays))
+      ->check(CLI::Range(1, lr::kMaxSelfShadowRays));
   app.add_flag("--no-self-shadow", opt.no_self_shadow, "Gather: no self-shadowing in virtual ray tracing");
   app.add_flag("--no-interreflection", opt.no_interreflection,
                "Gather: no texture-scale inter-reflection (F_i) in virtual ray tracing");

@@ -119,6 +119,9 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
   if (!(options.eps_gather >= kMinEpsGather) || !(options.eps_gather <= kMaxEpsGather))
     return error("--eps-gather {} is out of range; expected {:g}..{:g}", options.eps_gather, kMinEpsGather,
                  kMaxEpsGather);
+  if (options.self_shadow_rays < 1 || options.self_shadow_rays > kMaxSelfShadowRays)
+    return error("--self-shadow-rays {} is out of range; expected 1..{}", options.self_shadow_rays,
+                 kMaxSelfShadowRays);
   if (options.gather_rays < 1 || options.gather_rays > kMaxGatherRays)
     return error("--gather-rays {} is out of range; expected 1..{}", options.gather_rays, kMaxGatherRays);
   if (options.vertex_rays < 1 || options.vertex_rays > kMaxVertexRays)
@@ -149,6 +152,7 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
   tbb::enumerable_thread_specific<GatherScratch> scratch_of([&] {
     GatherScratch s;
     s.incoming.assign(2 * gatherer.max_bins(), Rgb(0.0f));
+    s.bin_weight.assign(2 * gatherer.max_bins(), 0.0f);
     s.use.resize(gatherer.texture_count());
     for (size_t t = 0; t < gatherer.texture_count(); ++t)
       s.use[t].level_weight.assign(size_t(std::max(gatherer.texture(t).levels, 1)), 0.0);
@@ -186,6 +190,7 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
     total.virtual_queries += s.counters.virtual_queries;
     total.gathering += s.counters.gathering;
     total.vertex += s.counters.vertex;
+    total.self_shadow += s.counters.self_shadow;
     for (size_t t = 0; t < use.size(); ++t) {
       for (size_t l = 0; l < use[t].level_weight.size(); ++l) use[t].level_weight[l] += s.use[t].level_weight[l];
       use[t].virtual_weight += s.use[t].virtual_weight;
@@ -193,7 +198,8 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
       use[t].finest = std::min(use[t].finest, s.use[t].finest);
     }
   }
-  const uint64_t rays = total.camera + total.behind + total.virtual_queries + total.gathering + total.vertex;
+  const uint64_t rays =
+      total.camera + total.behind + total.virtual_queries + total.gathering + total.vertex + total.self_shadow;
   stats.set("time/gather/render_s", seconds);
   stats.set("time/gather/leaf_build_thread_s", gatherer.build_seconds());
   stats.set("rays/gather/camera", total.camera);
@@ -201,6 +207,7 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
   stats.set("rays/gather/virtual_queries", total.virtual_queries);
   stats.set("rays/gather/gathering", total.gathering);
   stats.set("rays/gather/vertex", total.vertex);
+  stats.set("rays/gather/self_shadow", total.self_shadow);
   stats.set("rays/total", rays);
   stats.set("rays_per_second", seconds > 0 ? double(rays) / seconds : 0.0);
   stats.set("samples/per_pixel", options.spp);

@@ -59,7 +59,8 @@ struct GatherOptions {
   int vertex_rays = 2;         // visibility rays per sample point and element when a leaf is built
   int variance_points = 2;     // random sample points per leaf besides its corners
   int levels = 0;              // pyramid levels used, from the top (0: all the pack has)
-  bool self_shadow = true;     // self-shadow bits in virtual ray tracing
+  bool self_shadow = true;     // self-shadowing in virtual ray tracing
+  int self_shadow_rays = 2;    // occlusion rays per virtual ray tracing hit for the binned light
   bool interreflection = true; // F_i in virtual ray tracing
   bool virtual_ray_tracing = true;  // false: the bottom level also below the pyramid
   uint64_t seed = 1;
@@ -72,6 +73,7 @@ struct GatherOptions {
 };
 
 inline constexpr int kMaxGatherRays = 256;
+inline constexpr int kMaxSelfShadowRays = 64;
 inline constexpr int kMaxVertexRays = 64;
 inline constexpr int kMaxVariancePoints = 64;
 // Elements a leaf may gather from (refinement stops accepting beyond).

@@ -32,6 +32,7 @@ inline constexpr float kCornerInset = 1e-3f;
 
 struct GatherCounters {
   uint64_t camera = 0, behind = 0, virtual_queries = 0, gathering = 0, vertex = 0;
+  uint64_t self_shadow = 0;  // Embree queries of virtual ray tracing's occlusion rays
 };
 
 // Which levels a texture was shaded at, weighted by sub-pixel.
@@ -45,6 +46,7 @@ struct GatherTextureUse {
 // Per thread: scratch for the incoming hemispheres, counters, texture use.
 struct GatherScratch {
   std::vector<Rgb> incoming;  // 2 B, B the largest bin count of any texture
+  std::vector<float> bin_weight;  // 2 B: virtual ray tracing's choice of bins for occlusion rays
   GatherCounters counters;
   std::vector<GatherTextureUse> use;
 };

@@ -145,6 +145,14 @@ LeafGather Gatherer::build_leaf(uint32_t id, GatherCounters& counters) const {
     }
     ++g.elements;
     if (!(most > 0)) continue;
+    // Emitters seen by a textured leaf are traced from every shading point
+    // (next-event estimation): binned, their light would reach the micro-
+    // geometry from its bin's whole solid angle rather than from where they
+    // are, which at grazing angles shadows it wrongly.
+    if (directional && j < sol_.patch_count() && !nodes_[j].emitted_exitance.is_black()) {
+      g.list.push_back(j);
+      continue;
+    }
     // Big contributors, and for a directional receiver elements wider than a
     // few of its bins, are replaced by their children.
     const RadiosityNode& em = nodes_[j];

@@ -9,8 +9,15 @@
 
 #include "renderer/gather/gatherer.h"
 #include "renderer/gather/virtual_tracing.h"
+#include "renderer/radiosity/form_factor.h"
 
 namespace loom::render {
+namespace {
+
+constexpr uint64_t kInterreflectionStream = 0x46495f73616d706cULL;
+constexpr uint64_t kSelfShadowStream = 0x73656c6673686477ULL;
+
+}  // namespace
 
 VirtualHit trace_virtual(const TileMap& map, int i, int j, const PeriodicTracer& micro, const Ray& ray) {
   VirtualHit out;
@@ -51,6 +58,7 @@ VirtualHit trace_virtual(const TileMap& map, int i, int j, const PeriodicTracer&
   out.triangle = h.triangle;
   out.tile_point = a + d * h.distance;
   out.point = map.world_from_tile(i, j, out.tile_point);
+  out.tile_normal = h.normal;
   out.normal = map.normal_to_world(i, j, out.tile_point, h.normal);
   return out;
 }
@@ -97,36 +105,137 @@ Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float spread, int de
     const bool front_seen = dot(n_world, ray.dir) < 0;
     const Vec3 facing = front_seen ? n_world : -n_world;
     const uint32_t tri = h.triangle;
-    const bool shadows = options_.self_shadow && tx.shadows.patch_count() > tri;
-    const HemisphereBins& hb = tx.tables->bins;
-    // The gathering list at the micro-surface itself: facing side [0], far side [1].
-    Rgb listed[2];
-    add_gathering(leaf, nullptr, over, g, x, facing, listed, rng, scratch.counters, [&](Vec3 wd) {
-      return !shadows || tx.shadows.unoccluded(tri, hb.sphere_bin_of(to_local(leaf, wd)));
-    });
-    const Vec3 facing_local = to_local(leaf, facing);
+    const bool shadows = options_.self_shadow;
+    // Self-shadowing at the hit itself: whether light from world direction wd
+    // gets there through the periodic micro-geometry (one occlusion ray from
+    // the hit, off the side of the micro-surface wd lies on).
+    auto micro_visible = [&](Vec3 wd) {
+      const Vec3 ahead = map->tile_from_world(tile_i, tile_j, x + wd * map->tile_size());
+      Vec3 d = ahead - map->tile_from_world(tile_i, tile_j, x);
+      const float len = length(d);
+      if (!(len > 0)) return true;
+      d = d / len;
+      const float side = dot(h.tile_normal, d) >= 0 ? 1.0f : -1.0f;
+      const PeriodicTracer::Visibility vis = micro.visibility(unwrapped + h.tile_normal * (side * micro.epsilon()), d);
+      scratch.counters.self_shadow += vis.queries;
+      return vis.end == TraceEnd::kExitFront || vis.end == TraceEnd::kExitBack;
+    };
     const Rgb rho = tx.reflectance[tri] * kInvPi, tau = tx.transmittance[tri] * kInvPi;
     const bool fi = options_.interreflection && front_seen && tx.interreflection.patch_count() > tri;
     const auto sphere = 2 * size_t(tx.tables->count);
-    const uint64_t* bits = shadows ? tx.shadows.words().data() + size_t(tri) * tx.shadows.words_per_patch() : nullptr;
     const float* f = fi ? tx.interreflection.data().data() + size_t(tri) * sphere * 3 : nullptr;
+    // What arrives from the scene along wd at y, from where the line leaves
+    // the slab: starting at the micro-surface, a grazing ray would cross the
+    // neighbouring tiles' patches and be shadowed twice (by the micro-geometry
+    // it traced and by their transparency).
+    const float pad = kSlabPad * std::max(micro.z_max() - micro.z_min(), 1.0f);
+    const float hx = dot(x - map->quad()[0], map->normal()) / map->tile_size();
+    auto scene_transmission = [&](Vec3 wd, Vec3 y, uint32_t emitter_root) {
+      const float dh = dot(wd, map->normal()) / map->tile_size();
+      Vec3 from = offset_ray_origin(x, dh >= 0 ? map->normal() : -map->normal(), patches_.scale());
+      if (dh != 0) {
+        const float top = dh > 0 ? std::max(micro.z_max(), 0.0f) + pad : std::min(micro.z_min(), 0.0f) - pad;
+        const float t = (top - hx) / dh;
+        if (t > 0 && dot(y - x, wd) > t) from = x + wd * t;
+      }
+      return transmission(from, y, over, emitter_root, scratch.counters.gathering);
+    };
+    // The gathering list at the micro-surface itself: its light on the facing
+    // side [0] and the far side [1] through the micro-geometry, and for F_i
+    // (per unit irradiance on a plane facing the light, the micro-geometry's
+    // shadowing inside it) its light on a plane facing it.
+    Rgb listed[2], inter(0.0f);
+    const int list_rays = std::max(options_.gather_rays, 1);
+    // F_i's samples and the occlusion rays' bins draw from streams of their
+    // own, seeded from the main one whether they run or not: switching either
+    // off leaves every other random number of the image where it was.
+    Rng fi_rng(rng.next_u64(), kInterreflectionStream);
+    Rng shadow_rng(rng.next_u64(), kSelfShadowStream);
+    for (uint32_t j : g.list) {
+      const RadiosityNode& em = nodes_[j];
+      const Vec3 centre = node_centroid(nodes_, em);
+      const Vec3 away = x - centre;
+      const Rgb l = sol_.radiance_toward(j, dot(away, em.normal) >= 0 ? 0 : 1, normalize(away));
+      if (!(l.max_component() > 0)) continue;
+      for (int side = 0; side < 2; ++side) {
+        const Vec3 normal = side == 0 ? facing : -facing;
+        const float ff = point_polygon_form_factor(x, normal, em.corners);
+        if (!(ff > 0)) continue;
+        for (int r = 0; r < list_rays; ++r) {
+          Vec3 y;
+          if (!point_in_front(em, x, normal, rng, y)) continue;
+          const Vec3 wd = normalize(y - x);
+          if (shadows && !micro_visible(wd)) continue;
+          const float v = scene_transmission(wd, y, em.root);
+          if (v > 0) listed[side] += l * (kPi * ff * v / float(list_rays));
+        }
+      }
+      if (!f) continue;
+      const float toward = point_polygon_form_factor(x, normalize(centre - x), em.corners);
+      if (!(toward > 0)) continue;
+      for (int r = 0; r < list_rays; ++r) {
+        const Vec3 y = point_on(em, fi_rng);
+        const Vec3 wd = normalize(y - x);
+        const float v = scene_transmission(wd, y, em.root);
+        if (!(v > 0)) continue;
+        const size_t s = size_t(tx.tables->bins.sphere_bin_of(to_local(leaf, wd)));
+        inter += l * Rgb(f[3 * s], f[3 * s + 1], f[3 * s + 2]) * (kPi * toward * v / float(list_rays));
+      }
+    }
+    const Vec3 facing_local = to_local(leaf, facing);
     // Sums over the incoming bins of the mean radiance times the bin's
     // cosine-weighted solid angle on the micro-surface's facing side and on its
     // far side (exact for a bin wholly on one side), and times the bin's solid
     // angle by F_i (which is per unit irradiance on a plane facing the bin).
-    Rgb lit(0.0f), behind(0.0f), inter(0.0f);
+    // With self-shadowing, the facing and far sums are estimated by
+    // self_shadow_rays occlusion rays from the hit, into bins drawn in
+    // proportion to what they bring and to random directions inside them.
+    Rgb lit(0.0f), behind(0.0f);
     const float omega = tx.bin_solid_angle;
+    std::vector<float>& weight = scratch.bin_weight;
+    float total = 0;
+    const float rho_max = rho.max_component(), tau_max = tau.max_component();
     for (size_t s = 0; s < sphere; ++s) {
+      weight[s] = 0;
       const Rgb& e = incoming[s];
       if (e.is_black()) continue;
-      if (bits && !((bits[s / 64] >> (s % 64)) & 1u)) continue;
       const Rgb radiance = e * tx.inv_proj[s];
       const float c = dot(facing_local, tx.bin_vector[s]);
-      if (c > 0)
-        lit += radiance * c;
-      else
-        behind += radiance * -c;
       if (f) inter += radiance * Rgb(f[3 * s], f[3 * s + 1], f[3 * s + 2]) * omega;
+      if (!shadows) {
+        if (c > 0)
+          lit += radiance * c;
+        else
+          behind += radiance * -c;
+        continue;
+      }
+      weight[s] = radiance.max_component() * std::fabs(c) * (c > 0 ? rho_max : tau_max);
+      total += weight[s];
+    }
+    if (shadows && total > 0) {
+      const int rays = std::max(options_.self_shadow_rays, 1);
+      for (int r = 0; r < rays; ++r) {
+        // The bin, by its weight.
+        float pick = shadow_rng.uniform() * total;
+        size_t s = 0;
+        while (s + 1 < sphere && (weight[s] <= 0 || pick >= weight[s])) {
+          pick -= weight[s];
+          ++s;
+        }
+        if (!(weight[s] > 0)) continue;  // rounding ran past the last bin with weight
+        const float bv = shadow_rng.uniform();  // second coordinate first, as in every build (see rng.h)
+        const float bu = shadow_rng.uniform();
+        const Vec3 local = tx.tables->bins.sphere_direction(int(s), bu, bv);
+        const Vec3 bitangent = cross(leaf.normal, leaf.tangent);
+        const Vec3 wd = leaf.tangent * local.x + bitangent * local.y + leaf.normal * local.z;
+        if (!micro_visible(wd)) continue;
+        const float c = dot(facing_local, tx.bin_vector[s]);
+        const Rgb value = incoming[s] * (tx.inv_proj[s] * std::fabs(c) * total / (weight[s] * float(rays)));
+        if (c > 0)
+          lit += value;
+        else
+          behind += value;
+      }
     }
     const Rgb l = rho * (listed[0] + lit) + tau * (listed[1] + behind) + inter;
     return l;

@@ -20,6 +20,7 @@ struct VirtualHit {
   Vec3 tile_point;                 // texture space of the ray's tile, x and y not wrapped (kHit)
   Vec3 point;                      // world (kHit)
   Vec3 normal;                     // world, unit, the triangle's geometric orientation (kHit)
+  Vec3 tile_normal;                // the same in texture space (kHit)
   bool through = false;            // left the slab on its far face (through a hole)
   float t = 0;                     // ray parameter of the hit, or of where the ray left the slab
   uint32_t queries = 0;            // Embree queries made

@@ -971,13 +971,15 @@ Gathered gather_effects(const Scene& scene, const RadiositySolution& sol, bool s
 // Proves self-shadowing and inter-reflection act only in virtual ray tracing
 // (paper Fig. 6): from afar (virtual weight exactly 0) switching them off gives
 // the very same image; close by (virtual weight 1) self-shadowing off brightens
-// the brick (the grooves' bins toward the light are no longer gated) and
-// inter-reflection off darkens it (F_i's one bounce inside the grooves is lost).
-// Bounds: the brick's grooves are shallow (0.04 tiles) and its 4x4 bins put
-// every elevation below 49 degrees in one ring, so both effects are small
-// (measured +0.7% and -0.7% of the image mean): each must exceed 0.2% and 4x
-// its own noise (the difference between the effects measured with two seeds),
-// and stay below 50% (all of the light the grooves could gain or lose).
+// the brick (no occlusion ray is traced toward the light) and inter-reflection
+// off darkens it (F_i's one bounce inside the grooves is lost). Measured +25%
+// and -5% of the image mean since self-shadowing traces occlusion rays from
+// each hit (+0.7% with the old centroid bits) and F_i counts the listed lamp
+// (-0.7% before): each must exceed 0.2% and 4x its own noise (the difference
+// between the effects measured with two seeds), and stay below 50% (all of
+// the light the grooves could gain or lose). With both on, the mean of the two
+// seeds must be the explicit path tracer's within 3% (measured +1.5%; the two
+// seeds differ by 1.9% at 4 spp).
 TEST(GatherEffects, SelfShadowAndInterreflectionChangeOnlyVirtualRayTracedRegions) {
   REQUIRE_PACKS();
   const auto t0 = std::chrono::steady_clock::now();
@@ -1012,6 +1014,7 @@ TEST(GatherEffects, SelfShadowAndInterreflectionChangeOnlyVirtualRayTracedRegion
               stat(base.stats, "gather/textures/brick/level_weight/1"),
               stat(base.stats, "gather/textures/brick/level_weight/2"), mean[0], mean[1], image_mean(ref.image),
               gain[0], gain[1], -loss[0], -loss[1], seconds_since(t0));
+  EXPECT_NEAR(0.5 * (mean[0] + mean[1]) / image_mean(ref.image), 1.0, 0.03);
   for (int k = 0; k < 2; ++k) {
     EXPECT_GT(gain[k], std::max(0.002, 4 * std::fabs(gain[0] - gain[1])));
     EXPECT_LT(gain[k], 0.5);
@@ -1066,6 +1069,8 @@ TEST(GatherOptionsCheck, BadOptionsAreRefused) {
       {"--eps-gather", [](GatherOptions& o) { o.eps_gather = 1e7; }},
       {"--gather-rays", [](GatherOptions& o) { o.gather_rays = 0; }},
       {"--gather-rays", [](GatherOptions& o) { o.gather_rays = kMaxGatherRays + 1; }},
+      {"--self-shadow-rays", [](GatherOptions& o) { o.self_shadow_rays = 0; }},
+      {"--self-shadow-rays", [](GatherOptions& o) { o.self_shadow_rays = kMaxSelfShadowRays + 1; }},
       {"vertex rays", [](GatherOptions& o) { o.vertex_rays = 0; }},
       {"vertex rays", [](GatherOptions& o) { o.vertex_rays = kMaxVertexRays + 1; }},
       {"variance points", [](GatherOptions& o) { o.variance_points = -1; }},
@@ -1095,6 +1100,82 @@ TEST(GatherOptionsCheck, BadOptionsAreRefused) {
   Stats stats;
   auto image = render_gather(scene, sol, o, stats);
   EXPECT_TRUE(image.is_ok()) << image.message();
+}
+
+}  // namespace
+}  // namespace loom::render
+
+namespace loom::render {
+namespace {
+
+// A 2 x 2 wall of 4 x 4 tiles of `pack` in the plane z = 0 facing +z, a 0.3 x
+// 0.3 lamp (Le 20) 2 away from its centre at `elevation` degrees above the
+// wall's plane and facing it, nothing else; the camera 1.2 in front (every
+// sub-pixel virtually ray traced).
+std::string lit_wall_scene(const fs::path& pack, float elevation) {
+  const float e = elevation * kPi / 180.0f;
+  const Vec3 d(0, std::cos(e), std::sin(e));
+  const Vec3 c = d * 2.0f, u(0.15f, 0, 0), v = Vec3(0, d.z, -d.y) * 0.15f;
+  // Corners ordered so that the lamp's front, (v1 - v0) x (v3 - v0), faces the wall.
+  const std::array<Vec3, 4> lamp = {c - u - v, c - u + v, c + u + v, c + u - v};
+  return fmt::format(R"({{
+    "camera": {{"eye": [0, -0.2, 1.2], "look_at": [0, 0, 0], "up": [0, 1, 0], "fov_y_deg": 50, "width": 48, "height": 36}},
+    "materials": {{"lamp": {{"albedo": [0, 0, 0], "emission": [20, 20, 20]}}}},
+    "textures": {{"t": {{"pack": "{}"}}}},
+    "objects": [
+      {{"type": "quad", "texture": "t", "repeat": [4, 4], "vertices": [[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]]}},
+      {{"type": "quad", "material": "lamp", "vertices": [{}, {}, {}, {}]}}
+    ]}})", pack.string(), vec_json(lamp[0]), vec_json(lamp[1]), vec_json(lamp[2]), vec_json(lamp[3]));
+}
+
+// Proves virtual ray tracing shades a lit wall as its explicit form does, for
+// every bundled sample, lit from 60 and from 25 degrees: the image mean (the
+// wall, and the black behind its holes) within 1% of the explicit path
+// tracer's, plus four standard errors (the path tracer's from its pixel
+// variances, the gathering's from two seeds). Measured on the full packs of
+// tools/demo (8 x 8 bins): -0.0% / -0.1% (wicker), -0.0 / 0.0 (grid), -0.0 /
+// -0.2 (brick), +0.3 / -0.8 (textile). Before: -2.5 / -3.4, -92 / -87 (the
+// grid's tops missed, see TileMap.VirtualRayTracingSeesFacesOnTheSlabTop),
+// -1.6 / -4.9, -1.9 / -8.7: the centroid's majority-vote shadow bit, the
+// lamp's light spread over its bin, F_i missing for listed light, and grazing
+// scene rays shadowed again by the neighbouring tiles.
+TEST(GatherVirtual, LitWallOfEverySampleMatchesTheExplicitPathTracer) {
+  if (!fs::exists(kBake)) GTEST_SKIP() << "loom-bake is not built";
+  const auto t0 = std::chrono::steady_clock::now();
+  const fs::path dir = fs::path(::testing::TempDir()) / fmt::format("loom_lit_wall_{}", ::getpid());
+  fs::create_directories(dir);
+  for (const char* name : {"brick", "wicker", "grid", "textile"}) {
+    const fs::path pack = dir / (std::string(name) + ".btfpack");
+    std::string err;
+    ASSERT_EQ(run_bake(kSamples / (std::string(name) + ".obj"), pack, "", &err), 0) << err;
+    for (const float elevation : {60.0f, 25.0f}) {
+      SCOPED_TRACE(fmt::format("{} lit from {} degrees", name, elevation));
+      const Scene scene = parse_or_die(lit_wall_scene(pack, elevation));
+      const RadiositySolution sol = solve_or_die(scene, 1e-3, 4);
+      double g[2];
+      for (int k = 0; k < 2; ++k) {
+        GatherOptions o = gather_options(16);
+        o.seed = uint64_t(k) + 1;
+        const Gathered gathered = gather(scene, sol, o);
+        EXPECT_EQ(bad_pixels(gathered.image), 0);
+        EXPECT_GT(stat(gathered.stats, "gather/textures/t/virtual_weight"), 0.999);
+        g[k] = image_mean(gathered.image);
+      }
+      const Traced ref = path_trace(scene, 256, 7);
+      const double p = image_mean(ref.image);
+      double var = 0;
+      for (const Rgb& v : ref.variance.pixels()) var += double(v.r + v.g + v.b) / 9.0;
+      const double n = double(ref.image.pixels().size());
+      const double sigma_path = std::sqrt(var) / n / p;
+      const double sigma_gather = std::fabs(g[0] - g[1]) / std::sqrt(2.0) / std::sqrt(2.0) / p;
+      const double ratio = 0.5 * (g[0] + g[1]) / p;
+      std::printf("lit wall, %s from %.0f degrees: gather / path %.4f (path sigma %.4f, gather sigma %.4f)\n", name,
+                  double(elevation), ratio, sigma_path, sigma_gather);
+      EXPECT_NEAR(ratio, 1.0, 0.01 + 4 * std::hypot(sigma_path, sigma_gather));
+    }
+  }
+  std::printf("lit walls: %.2f s\n", seconds_since(t0));
+  fs::remove_all(dir);
 }
 
 }  // namespace

@@ -47,6 +47,7 @@ const std::vector<NumericOption>& numeric_options() {
       {"--height", 1, kMaxImageSide, true},
       {"--threads", 0, kMaxThreads, true},
       {"--gather-rays", 1, kMaxGatherRays, true},
+      {"--self-shadow-rays", 1, kMaxSelfShadowRays, true},
       {"--levels", 0, kPackMaxLevels, true},
       {"--iterations", 1, kMaxRadiosityIterations, true},
       {"--eps", kMinRadiosityEps, kMaxRadiosityEps, false},
@@ -112,11 +113,11 @@ TEST_F(RenderOptionLimits, TheSolversAcceptWhatTheCommandLineAccepts) {
   // except --eps (1e-9 refines even two quads for minutes; the test above shows the command line takes
   // it, and radiosity's own check wants only eps > 0); the path tracer at the largest spp and image sides.
   const std::string gather_max = fmt::format(
-      "--method gather --width 1 --height 1 --spp 1 --gather-rays {} --levels {} --threads {} --iterations {} "
-      "--eps {:.17g} --eps-gather {:.17g}",
-      kMaxGatherRays, kPackMaxLevels, kMaxThreads, kMaxRadiosityIterations, kMaxRadiosityEps, kMaxEpsGather);
+      "--method gather --width 1 --height 1 --spp 1 --gather-rays {} --self-shadow-rays {} --levels {} --threads {} "
+      "--iterations {} --eps {:.17g} --eps-gather {:.17g}",
+      kMaxGatherRays, kMaxSelfShadowRays, kPackMaxLevels, kMaxThreads, kMaxRadiosityIterations, kMaxRadiosityEps, kMaxEpsGather);
   const std::string gather_min =
-      fmt::format("--method gather --width 1 --height 1 --spp 1 --gather-rays 1 --levels 0 --threads 0 "
+      fmt::format("--method gather --width 1 --height 1 --spp 1 --gather-rays 1 --self-shadow-rays 1 --levels 0 --threads 0 "
                   "--iterations 1 --eps-gather {:.17g}",
                   kMinEpsGather);
   for (const std::string& args :
