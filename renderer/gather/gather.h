@@ -15,9 +15,12 @@
 // [bottom, bottom + 1), and virtual ray tracing alone below that. Virtual ray
 // tracing enters the sample's slab placed by the tile map the explicit scene
 // uses (renderer/tile_map.h) and traces the periodic micro-geometry; a hit is
-// shaded by its micro-material from the incoming radiance per direction bin,
-// gated by the pack's self-shadow bit of that bin, plus F_i for texture-scale
-// inter-reflection; a ray that crosses the slab through a hole goes on behind.
+// shaded by its micro-material from the incoming radiance per direction bin
+// and the leaf's gathering list (emitters always on it for textured leaves),
+// self-shadowed by occlusion rays from the hit through the micro-geometry
+// (self_shadow_rays for the binned light, one per list ray), plus F_i for
+// texture-scale inter-reflection; a ray that crosses the slab through a hole
+// goes on behind.
 // At the BRDF levels a ray goes on behind by the level's transparency.
 //
 // Incoming radiance: each leaf of the radiosity hierarchy, the first time a ray

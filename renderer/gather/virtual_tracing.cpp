@@ -1,9 +1,11 @@
 // Final gathering, virtual ray tracing (paper §2; docs/design.md §6): below
 // the pyramid's bottom a ray enters the sample's slab mapped onto its tile and
 // traces the periodic micro-geometry; a hit is shaded by its micro-material
-// from the leaf's incoming radiance per direction bin, gated by the pack's
-// self-shadow bit of that bin, plus F_i for texture-scale inter-reflection; a
-// ray that crosses the slab through a hole goes on behind.
+// from the leaf's incoming radiance per direction bin and its gathering list
+// (emitters always among it on textured leaves), self-shadowed by occlusion
+// rays traced from the hit through the micro-geometry, plus F_i for
+// texture-scale inter-reflection; a ray that crosses the slab through a hole
+// goes on behind.
 #include <algorithm>
 #include <cmath>
 
