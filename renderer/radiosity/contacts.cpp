@@ -72,12 +72,14 @@ bool split_piece(const Quad& piece, Vec3 n, Vec3 a, Vec3 b, float tolerance, flo
     ++count;
   }
   if (count != 2 || crossed[1] - crossed[0] != 2) return false;  // adjacent sides: a triangle and a pentagon
-  // The contact must span the piece: both crossings within the segment.
-  const float slack = tolerance / std::sqrt(d2);
-  for (const Vec3& x : at) {
-    const float t = dot(x - a, d) / d2;
-    if (t < -slack || t > 1 + slack) return false;
-  }
+  // The contact must run along the chord for at least `margin`: a contact
+  // that ends inside the piece is carried on to the piece's sides (an extra
+  // edge where the light is continuous costs links, not accuracy; a box on a
+  // floor cuts out its footprint), one that only touches it does not cut it.
+  const float len = std::sqrt(d2);
+  const float t0 = dot(at[0] - a, d) / d2, t1 = dot(at[1] - a, d) / d2;
+  const float overlap = (std::min(1.0f, std::max(t0, t1)) - std::max(0.0f, std::min(t0, t1))) * len;
+  if (!(overlap >= margin)) return false;
   if (crossed[0] == 0) {  // sides q0q1 and q2q3
     first = {piece[0], at[0], at[1], piece[3]};
     second = {at[0], piece[1], piece[2], at[1]};

@@ -4,10 +4,9 @@
 // An element of the hierarchy that straddles the line averages a lit part
 // with a dark one, and a power-based oracle does not split it: the light of
 // the lit side is read too dark from everywhere, and the gathering inherits
-// it. So before the solve the quad is cut along every such line that crosses
-// it from one side to the opposite one, making the contact an edge between
-// initial patches (the classic remedy: split polygons along their
-// intersections).
+// it. So before the solve the quad is cut along the line of every such
+// contact, from side to side, making the contact an edge between initial
+// patches (the classic remedy: split polygons along their intersections).
 #pragma once
 
 #include <array>
@@ -29,13 +28,15 @@ inline constexpr size_t kMaxContactPieces = 64;
 // `quad` (planar, convex, corners in order) cut along the lines where the
 // surfaces `others` (quads, corners in order; triangles repeat their last
 // corner) meet its plane inside it (segments on one line that overlap or
-// touch count as one: a wall built of two quads): a cut is kept when it crosses the quad (or
-// a piece of it cut before) from one side to the opposite side, so that both
-// parts stay convex quads, and when neither part is thinner than `min_width`
-// (world units). Lines along the quad's own sides (a hinge) are not cuts. The
-// pieces keep the quad's winding and plane; their areas sum to the quad's.
-// At most kMaxContactPieces pieces. `tolerance` (world units) is how far from the plane a corner may lie and
-// still count as on it.
+// touch count as one: a wall built of two quads): the line through a contact
+// cuts the quad (or a piece of it cut before) when it crosses the piece from
+// one side to the opposite side, so that both parts stay convex quads, the
+// contact runs along the piece for at least `min_width` (a contact ending
+// inside the piece is carried on to its sides), and neither part is thinner
+// than `min_width` (world units). Lines along the quad's own sides (a hinge)
+// are not cuts. The pieces keep the quad's winding and plane; their areas sum
+// to the quad's. At most kMaxContactPieces pieces. `tolerance` (world units)
+// is how far from the plane a corner may lie and still count as on it.
 std::vector<Quad> split_at_contacts(const Quad& quad, const std::vector<Quad>& others, float tolerance,
                                     float min_width);
 

@@ -45,18 +45,42 @@ TEST(Contacts, AWallEndingOnAFaceCutsIt) {
   EXPECT_NEAR(b, 3 * 0.3f, 1e-3f);
 }
 
-TEST(Contacts, HingesPartialContactsAndCornerCutsAreNotCuts) {
+TEST(Contacts, HingesTouchesAndCornerCutsAreNotCuts) {
   // Walls meeting the side wall along its own edges (floor, front wall): hinges.
   const Quad floor = {Vec3(0, 0, 0), Vec3(0, 0, 6.3f), Vec3(5, 0, 6.3f), Vec3(5, 0, 0)};
   const Quad front = {Vec3(0, 0, 0), Vec3(5, 0, 0), Vec3(5, 3, 0), Vec3(0, 3, 0)};
-  // A partition ending on the wall but only half its height: not across it.
-  const Quad partition = {Vec3(0, 0, 3), Vec3(2, 0, 3), Vec3(2, 1.5f, 3), Vec3(0, 1.5f, 3)};
   // A plane crossing two adjacent sides (a triangle and a pentagon).
   const Quad slant = {Vec3(-1, 0, 2), Vec3(1, 0, 2), Vec3(1, 4, -2), Vec3(-1, 4, -2)};
-  // A coplanar quad.
+  // A coplanar quad; a quad touching the wall at one point only.
   const Quad coplanar = {Vec3(0, 1, 1), Vec3(0, 2, 1), Vec3(0, 2, 2), Vec3(0, 1, 2)};
-  const std::vector<Quad> pieces = split_at_contacts(kSide, {floor, front, partition, slant, coplanar}, 1e-4f, 1e-2f);
+  const Quad point = {Vec3(0, 1, 1), Vec3(1, 1, 1), Vec3(1, 2, 2), Vec3(0.5f, 2, 2)};
+  const std::vector<Quad> pieces = split_at_contacts(kSide, {floor, front, slant, coplanar, point}, 1e-4f, 1e-2f);
   EXPECT_EQ(pieces.size(), 1u);
+}
+
+// A partition ending on the wall but only half its height: its line is carried
+// on across the wall. A box standing on a floor cuts out its footprint: its
+// faces at z = 1 and 2 cut the floor into three bands, its faces at x = 1 and
+// 2 the middle band only (they touch the others at a point), five pieces, one
+// of them under the box.
+TEST(Contacts, ContactsEndingInsideAFaceAreCarriedToItsSides) {
+  const Quad partition = {Vec3(0, 0, 3), Vec3(2, 0, 3), Vec3(2, 1.5f, 3), Vec3(0, 1.5f, 3)};
+  EXPECT_EQ(split_at_contacts(kSide, {partition}, 1e-4f, 1e-2f).size(), 2u);
+  const Quad floor = {Vec3(0, 0, 0), Vec3(0, 0, 3), Vec3(3, 0, 3), Vec3(3, 0, 0)};
+  const std::vector<Quad> box = {{Vec3(1, 0, 1), Vec3(2, 0, 1), Vec3(2, 1, 1), Vec3(1, 1, 1)},
+                                 {Vec3(1, 0, 2), Vec3(2, 0, 2), Vec3(2, 1, 2), Vec3(1, 1, 2)},
+                                 {Vec3(1, 0, 1), Vec3(1, 0, 2), Vec3(1, 1, 2), Vec3(1, 1, 1)},
+                                 {Vec3(2, 0, 1), Vec3(2, 0, 2), Vec3(2, 1, 2), Vec3(2, 1, 1)}};
+  const std::vector<Quad> pieces = split_at_contacts(floor, box, 1e-4f, 1e-2f);
+  ASSERT_EQ(pieces.size(), 5u);
+  EXPECT_NEAR(total_area(pieces), 9.0f, 1e-4f);
+  int footprint = 0;
+  for (const Quad& q : pieces) {
+    const Vec3 c = (q[0] + q[1] + q[2] + q[3]) * 0.25f;
+    if (std::fabs(c.x - 1.5f) < 1e-4f && std::fabs(c.z - 1.5f) < 1e-4f && std::fabs(quad_area(q) - 1) < 1e-4f)
+      ++footprint;
+  }
+  EXPECT_EQ(footprint, 1);
 }
 
 TEST(Contacts, TwoQuadsThatTogetherSpanAFaceCutIt) {
@@ -65,7 +89,6 @@ TEST(Contacts, TwoQuadsThatTogetherSpanAFaceCutIt) {
   const Quad floor = {Vec3(0, 0, 0), Vec3(0, 0, 1), Vec3(2, 0, 1), Vec3(2, 0, 0)};
   const Quad a = {Vec3(1, 0, 0), Vec3(1, 1, 0), Vec3(1, 1, 0.5f), Vec3(1, 0, 0.5f)};
   const Quad b = {Vec3(1, 0, 0.5f), Vec3(1, 1, 0.5f), Vec3(1, 1, 1), Vec3(1, 0, 1)};
-  EXPECT_EQ(split_at_contacts(floor, {a}, 1e-5f, 1e-3f).size(), 1u);
   const std::vector<Quad> pieces = split_at_contacts(floor, {a, b}, 1e-5f, 1e-3f);
   ASSERT_EQ(pieces.size(), 2u);
   EXPECT_NEAR(quad_area(pieces[0]), 1.0f, 1e-5f);

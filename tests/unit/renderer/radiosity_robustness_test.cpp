@@ -195,9 +195,10 @@ std::string small_patches_scene() {
 TEST(RadiosityRobustness, TinyAndSliverPatchesStayFiniteAndBounded) {
   const Scene scene = parse_or_die(small_patches_scene());
   const RadiositySolution sol = solve_or_die(scene, robust_options(1e-4));
-  // 12 quads; the floor and the flat sliver are cut where the standing sliver
-  // meets them (renderer/radiosity/contacts.h).
-  ASSERT_EQ(sol.patch_count(), 14u);
+  // 12 quads; the floor is cut where the standing sliver meets it
+  // (renderer/radiosity/contacts.h; the flat sliver it crosses is narrower
+  // than a cut's least length).
+  ASSERT_EQ(sol.patch_count(), 13u);
   // The small patches: those of less than a hundredth of a square unit.
   auto small = [&](size_t p) { return sol.nodes()[p].area < 0.01f; };
   EXPECT_EQ(count_bad_leaves(sol), 0);
