@@ -57,6 +57,9 @@ inline constexpr int kMaxCellDepth = 3;
 // An element is refined when what it brings times its children's spread of
 // radiance exceeds this fraction of the leaf's eps-gather bound.
 inline constexpr float kSpreadFraction = 0.05f;
+// A cell is split when the stored light at its centre departs from its
+// corners' mean by more than this fraction of the leaf's eps-gather bound.
+inline constexpr float kCellFraction = 1.0f;
 struct GatherCell {
   int i = 0, j = 0, size = 0;         // grid position and side, in finest cells
   int32_t first_child = -1;           // four consecutive cells, (u, v) order

@@ -207,7 +207,7 @@ LeafGather Gatherer::build_leaf(uint32_t id, GatherCounters& counters) const {
     const size_t centre = evaluate(cell.i + h, cell.j + h);
     float corners = 0;
     for (size_t k : cell.point) corners += total_at(k);
-    if (!(std::fabs(total_at(centre) - 0.25f * corners) > threshold)) continue;
+    if (!(std::fabs(total_at(centre) - 0.25f * corners) > kCellFraction * threshold)) continue;
     const size_t bottom = evaluate(cell.i + h, cell.j), top = evaluate(cell.i + h, cell.j + cell.size);
     const size_t left = evaluate(cell.i, cell.j + h), right = evaluate(cell.i + cell.size, cell.j + h);
     g.cells[c].first_child = int32_t(g.cells.size());
