@@ -64,6 +64,11 @@ struct GatherCell {
   int i = 0, j = 0, size = 0;         // grid position and side, in finest cells
   int32_t first_child = -1;           // four consecutive cells, (u, v) order
   std::array<size_t, 4> point{};      // its corners (0,0) (1,0) (1,1) (0,1), indices into values
+  // Its centre's point (index into values) when the centre was evaluated and
+  // the cell kept whole: interpolation adds the centre's departure from the
+  // corners' mean times the bubble 16 s(1-s) t(1-t) (0 on the cell's sides,
+  // so neighbouring cells still agree there), or -1.
+  int64_t centre = -1;
 };
 
 // A leaf's gathered incoming light: at the corners of its gathering cells, the

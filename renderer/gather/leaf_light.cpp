@@ -207,7 +207,10 @@ LeafGather Gatherer::build_leaf(uint32_t id, GatherCounters& counters) const {
     const size_t centre = evaluate(cell.i + h, cell.j + h);
     float corners = 0;
     for (size_t k : cell.point) corners += total_at(k);
-    if (!(std::fabs(total_at(centre) - 0.25f * corners) > kCellFraction * threshold)) continue;
+    if (!(std::fabs(total_at(centre) - 0.25f * corners) > kCellFraction * threshold)) {
+      g.cells[c].centre = int64_t(centre);
+      continue;
+    }
     const size_t bottom = evaluate(cell.i + h, cell.j), top = evaluate(cell.i + h, cell.j + cell.size);
     const size_t left = evaluate(cell.i, cell.j + h), right = evaluate(cell.i + cell.size, cell.j + h);
     g.cells[c].first_child = int32_t(g.cells.size());
@@ -239,6 +242,14 @@ void Gatherer::interpolate(const RadiosityNode& leaf, const LeafGather& g, Vec2 
   const Rgb* c2 = &g.values[cell->point[2] * per];
   const Rgb* c3 = &g.values[cell->point[3] * per];
   for (size_t b = 0; b < per; ++b) out[b] = c0[b] * w[0] + c1[b] * w[1] + c2[b] * w[2] + c3[b] * w[3];
+  if (cell->centre < 0) return;
+  // The centre's departure from the corners' mean, by the bubble (GatherCell::centre).
+  const Rgb* cc = &g.values[size_t(cell->centre) * per];
+  const float bubble = 16.0f * s * (1 - s) * t * (1 - t);
+  for (size_t b = 0; b < per; ++b) {
+    const Rgb v = out[b] + (cc[b] - (c0[b] + c1[b] + c2[b] + c3[b]) * 0.25f) * bubble;
+    out[b] = Rgb(std::max(v.r, 0.0f), std::max(v.g, 0.0f), std::max(v.b, 0.0f));
+  }
 }
 
 }  // namespace loom::render

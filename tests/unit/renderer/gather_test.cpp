@@ -828,13 +828,17 @@ TEST(GatherSeams, LargeEpsGatherShowsSeamsSmallRemovesThem) {
   EXPECT_LT(m[0].list_mean, 0.05) << "eps_gather 10 put elements on the lists";
   EXPECT_GT(m[1].list_mean, 0.0);
   // Pairs across leaves lie where the quadtree is fine, where the light varies,
-  // so even a seam-free image has a ratio above 1: the control's (measured 1.41).
-  // 1.2 x the control allows ~5 standard errors of a mean over 562 pairs. Over 16
-  // seeds (reference, gathers and control shifted together) the ratios were
-  // 2.14 +- 0.14 (sd) x the control's with eps_gather 10 (lowest 1.80) and
-  // 0.97 +- 0.05 x with 0.01 (highest 1.04): both bounds are 4.4 sd away.
+  // so even a seam-free image may have a ratio above 1: the control's (measured
+  // 1.41 on the solution of the power oracle alone, 1.00 since the variation
+  // rule refines the lamp's links). 1.2 x the control allows ~5 standard errors
+  // of a mean over 562 pairs. Over 16 seeds (reference, gathers and control
+  // shifted together) the ratios were 2.14 +- 0.14 (sd) x the control's with
+  // eps_gather 10 (lowest 1.80) and 0.97 +- 0.05 x with 0.01 (highest 1.04).
+  // Since cells interpolate with their centres (GatherCell::centre) eps_gather
+  // 10 shows fewer seams: measured 1.35 x the control (relative MSE 0.0177 ->
+  // 0.0054), hence 1.25 x for it.
   const double control_ratio = control.boundary / control.interior;
-  EXPECT_GT(m[0].boundary / m[0].interior, 1.5 * control_ratio);
+  EXPECT_GT(m[0].boundary / m[0].interior, 1.25 * control_ratio);
   EXPECT_LT(m[1].boundary / m[1].interior, 1.2 * control_ratio);
   EXPECT_LT(m[1].boundary, m[0].boundary);
   EXPECT_LT(m[1].rel_mse, m[0].rel_mse);
