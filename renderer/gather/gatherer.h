@@ -168,11 +168,18 @@ class Gatherer {
   void interpolate(const RadiosityNode& leaf, const LeafGather& g, Vec2 uv, Rgb* out) const;
   // Adds the gathering list's stochastic estimate of the irradiance at point x
   // (unit normal n) into `incoming`: by direction bin of `node`'s frame when
-  // `bins` is given (side-major), else one value per side of n. `gate` may
-  // zero a direction (self-shadowing).
-  template <typename Gate>
-  void add_gathering(const RadiosityNode& node, const HemisphereBins* bins, uint32_t skip, const LeafGather& g, Vec3 x,
-                     Vec3 n, Rgb* incoming, Rng& rng, GatherCounters& counters, Gate&& gate) const;
+  // `bins` is given (side-major), else one value per side of n.
+  // `visible(normal, wd, y, root)` is the fraction of the light leaving y (a
+  // point of an element of initial patch `root`) that reaches x along the unit
+  // direction wd, arriving on x's side `normal`.
+  template <typename Visible>
+  void add_gathering(const RadiosityNode& node, const HemisphereBins* bins, const LeafGather& g, Vec3 x, Vec3 n,
+                     Rgb* incoming, Rng& rng, Visible&& visible) const;
+  // What arrives at x (on its side `normal`) from y through the scene, passing
+  // through initial patches `skip` and `root` (the ends' own).
+  float scene_visibility(Vec3 x, Vec3 normal, Vec3 y, uint32_t skip, uint32_t root, GatherCounters& counters) const {
+    return transmission(offset_ray_origin(x, normal, patches_.scale()), y, skip, root, counters.gathering);
+  }
   // Outgoing radiance of a textured patch at level `level` toward -d, with the
   // transparency along d returned in `transparency`.
   Rgb shade_level(const RadiosityNode& node, const GatherTexture& tx, int level, Vec2 uv, Vec3 d,
@@ -199,9 +206,9 @@ class Gatherer {
       elements_total_{0}, build_ns_{0}, cells_total_{0};
 };
 
-template <typename Gate>
-void Gatherer::add_gathering(const RadiosityNode& node, const HemisphereBins* hb, uint32_t skip, const LeafGather& g,
-                             Vec3 x, Vec3 n, Rgb* incoming, Rng& rng, GatherCounters& counters, Gate&& gate) const {
+template <typename Visible>
+void Gatherer::add_gathering(const RadiosityNode& node, const HemisphereBins* hb, const LeafGather& g, Vec3 x, Vec3 n,
+                             Rgb* incoming, Rng& rng, Visible&& visible) const {
   const int rays = std::max(options_.gather_rays, 1);
   for (uint32_t j : g.list) {
     const RadiosityNode& em = nodes_[j];
@@ -215,13 +222,11 @@ void Gatherer::add_gathering(const RadiosityNode& node, const HemisphereBins* hb
       const Vec3 normal = side == 0 ? n : -n;
       const float ff = point_polygon_form_factor(x, normal, em.corners);
       if (!(ff > 0)) continue;
-      const Vec3 from = offset_ray_origin(x, normal, patches_.scale());
       for (int r = 0; r < rays; ++r) {
         Vec3 y;
         if (!point_in_front(em, x, normal, rng, y)) continue;
         const Vec3 wd = normalize(y - x);
-        if (!gate(wd)) continue;
-        const float v = transmission(from, y, skip, em.root, counters.gathering);
+        const float v = visible(normal, wd, y, em.root);
         if (!(v > 0)) continue;
         size_t slot = size_t(side);
         if (hb) {

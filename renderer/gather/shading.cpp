@@ -69,8 +69,10 @@ Rgb Gatherer::shade_textured(uint32_t patch, const Hit& hit, const Ray& ray, flo
   Rgb* incoming = scratch.incoming.data();
   interpolate(leaf, g, uv, incoming);
   const Vec3 x = ray.origin + ray.dir * hit.t;
-  add_gathering(leaf, &tx.tables->bins, patch, g, x, leaf.normal, incoming, rng, scratch.counters,
-                [](Vec3) { return true; });
+  add_gathering(leaf, &tx.tables->bins, g, x, leaf.normal, incoming, rng,
+                [&](Vec3 normal, Vec3, Vec3 y, uint32_t root) {
+                  return scene_visibility(x, normal, y, patch, root, scratch.counters);
+                });
 
   float t0 = 0, t1 = 0;
   Rgb l = shade_level(leaf, tx, l0, uv, ray.dir, incoming, t0) * (1 - f);
@@ -98,7 +100,9 @@ Rgb Gatherer::shade_plain(uint32_t patch, const Hit& hit, const Ray& ray, Rng& r
   Rgb incoming[2];
   interpolate(leaf, g, uv, incoming);
   const Vec3 x = ray.origin + ray.dir * hit.t;
-  add_gathering(leaf, nullptr, patch, g, x, leaf.normal, incoming, rng, scratch.counters, [](Vec3) { return true; });
+  add_gathering(leaf, nullptr, g, x, leaf.normal, incoming, rng, [&](Vec3 normal, Vec3, Vec3 y, uint32_t root) {
+    return scene_visibility(x, normal, y, patch, root, scratch.counters);
+  });
   const int side = dot(leaf.normal, ray.dir) < 0 ? 0 : 1;
   Rgb l = (leaf.albedo * incoming[side] + leaf.transmittance * incoming[1 - side]) * kInvPi;
   if (side == 0) l += nodes_[patch].emitted_exitance * kInvPi;

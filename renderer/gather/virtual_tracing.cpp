@@ -153,26 +153,16 @@ Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float spread, int de
     // off leaves every other random number of the image where it was.
     Rng fi_rng(rng.next_u64(), kInterreflectionStream);
     Rng shadow_rng(rng.next_u64(), kSelfShadowStream);
-    for (uint32_t j : g.list) {
+    add_gathering(leaf, nullptr, g, x, facing, listed, rng, [&](Vec3, Vec3 wd, Vec3 y, uint32_t root) {
+      return shadows && !micro_visible(wd) ? 0.0f : scene_transmission(wd, y, root);
+    });
+    for (size_t k = 0; f && k < g.list.size(); ++k) {
+      const uint32_t j = g.list[k];
       const RadiosityNode& em = nodes_[j];
       const Vec3 centre = node_centroid(nodes_, em);
       const Vec3 away = x - centre;
       const Rgb l = sol_.radiance_toward(j, dot(away, em.normal) >= 0 ? 0 : 1, normalize(away));
       if (!(l.max_component() > 0)) continue;
-      for (int side = 0; side < 2; ++side) {
-        const Vec3 normal = side == 0 ? facing : -facing;
-        const float ff = point_polygon_form_factor(x, normal, em.corners);
-        if (!(ff > 0)) continue;
-        for (int r = 0; r < list_rays; ++r) {
-          Vec3 y;
-          if (!point_in_front(em, x, normal, rng, y)) continue;
-          const Vec3 wd = normalize(y - x);
-          if (shadows && !micro_visible(wd)) continue;
-          const float v = scene_transmission(wd, y, em.root);
-          if (v > 0) listed[side] += l * (kPi * ff * v / float(list_rays));
-        }
-      }
-      if (!f) continue;
       const float toward = point_polygon_form_factor(x, normalize(centre - x), em.corners);
       if (!(toward > 0)) continue;
       for (int r = 0; r < list_rays; ++r) {

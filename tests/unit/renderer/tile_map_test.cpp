@@ -71,6 +71,21 @@ TEST(TileMap, TilesShareTheirEdgesAndAreAffineOnParallelograms) {
 // Virtual ray tracing over tile (i, j) and the explicit form (the sample's
 // triangles mapped tile by tile) hit the same surface: the same point within
 // a hundredth of a tile for 99% of the rays, the same orientation.
+// The explicit form: the sample's triangles placed on every tile of `map`.
+void place_explicit(const TileMap& map, const std::vector<Vec3>& positions, const std::vector<uint32_t>& indices,
+                    RayScene& scene) {
+  std::vector<Vec3> placed;
+  std::vector<uint32_t> placed_indices;
+  for (int j = 0; j < kN; ++j)
+    for (int i = 0; i < kM; ++i) {
+      const auto base = uint32_t(placed.size());
+      for (const Vec3& p : positions) placed.push_back(map.world_from_tile(i, j, p));
+      for (uint32_t k : indices) placed_indices.push_back(base + k);
+    }
+  ASSERT_TRUE(scene.add_triangles(placed, placed_indices));
+  ASSERT_TRUE(scene.commit());
+}
+
 TEST(TileMap, VirtualRayTracingSeesTheExplicitSurfaceOnATrapezoid) {
   std::vector<Vec3> positions;
   std::vector<uint32_t> indices;
@@ -81,16 +96,7 @@ TEST(TileMap, VirtualRayTracingSeesTheExplicitSurfaceOnATrapezoid) {
   auto device = RayDevice::create();
   ASSERT_TRUE(device) << device.message();
   RayScene explicit_form(*device);
-  std::vector<Vec3> placed;
-  std::vector<uint32_t> placed_indices;
-  for (int j = 0; j < kN; ++j)
-    for (int i = 0; i < kM; ++i) {
-      const auto base = uint32_t(placed.size());
-      for (const Vec3& p : positions) placed.push_back(map.world_from_tile(i, j, p));
-      for (uint32_t k : indices) placed_indices.push_back(base + k);
-    }
-  ASSERT_TRUE(explicit_form.add_triangles(placed, placed_indices));
-  ASSERT_TRUE(explicit_form.commit());
+  place_explicit(map, positions, indices, explicit_form);
 
   Rng rng(3);
   int rays = 0, close = 0, same_triangle = 0;
@@ -181,16 +187,7 @@ TEST(TileMap, VirtualRayTracingSeesFacesOnTheSlabTop) {
   auto device = RayDevice::create();
   ASSERT_TRUE(device) << device.message();
   RayScene explicit_form(*device);
-  std::vector<Vec3> placed;
-  std::vector<uint32_t> placed_indices;
-  for (int j = 0; j < kN; ++j)
-    for (int i = 0; i < kM; ++i) {
-      const auto base = uint32_t(placed.size());
-      for (const Vec3& p : positions) placed.push_back(map.world_from_tile(i, j, p));
-      for (uint32_t k : indices) placed_indices.push_back(base + k);
-    }
-  ASSERT_TRUE(explicit_form.add_triangles(placed, placed_indices));
-  ASSERT_TRUE(explicit_form.commit());
+  place_explicit(map, positions, indices, explicit_form);
   Rng rng(5);
   int hits = 0, facing = 0, agree = 0;
   for (int k = 0; k < 2000; ++k) {
