@@ -57,7 +57,24 @@ void Gatherer::element_irradiance(const RadiosityNode& n, uint32_t j, Vec3 p, co
       v += point_in_front(em, p, normal, rng, y) ? transmission(origin[side], y, n.root, em.root, counters.vertex)
                                                  : 1.0f;
     }
-    e[size_t(side)] = l * (kPi * ff * v / float(rays));
+    // An element with children is read through them, each its own radiance
+    // times its own form factor: its mean radiance would miss that the part
+    // nearest the point (the most of its form factor) may be darker or
+    // brighter than the rest (a wall's corner seen from the next wall). The
+    // visibility stays the element's.
+    Rgb brought = l * ff;
+    if (em.first_child >= 0) {
+      brought = Rgb(0.0f);
+      for (int c = 0; c < 4; ++c) {
+        const auto child = uint32_t(em.first_child + c);
+        const RadiosityNode& cn = nodes_[child];
+        const float fc = point_polygon_form_factor(p, normal, cn.corners);
+        if (!(fc > 0)) continue;
+        const Vec3 from_child = p - node_centroid(nodes_, cn);
+        brought += sol_.radiance_toward(child, dot(from_child, cn.normal) >= 0 ? 0 : 1, normalize(from_child)) * fc;
+      }
+    }
+    e[size_t(side)] = brought * (kPi * v / float(rays));
     ff_most = std::max(ff_most, ff);
   }
 }

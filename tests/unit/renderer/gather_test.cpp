@@ -1184,3 +1184,84 @@ TEST(GatherVirtual, LitWallOfEverySampleMatchesTheExplicitPathTracer) {
 
 }  // namespace
 }  // namespace loom::render
+
+namespace loom::render {
+namespace {
+
+// A closed unit box of walls of albedo 0.7 lit by a 0.2 x 0.2 lamp (Le 10)
+// hanging 1e-3 under the ceiling; the camera inside near the front wall.
+std::string unit_box_scene(int size) {
+  return fmt::format(R"({{
+    "camera": {{"eye": [0.5, 0.5, 0.03], "look_at": [0.5, 0.5, 1], "up": [0, 1, 0], "fov_y_deg": 80, "width": {0}, "height": {0}}},
+    "materials": {{"white": {{"albedo": [0.7, 0.7, 0.7]}}, "lamp": {{"albedo": [0, 0, 0], "emission": [10, 10, 10]}}}},
+    "objects": [
+      {{"type": "quad", "material": "white", "vertices": [[0,0,0],[0,0,1],[1,0,1],[1,0,0]]}},
+      {{"type": "quad", "material": "white", "vertices": [[0,1,0],[1,1,0],[1,1,1],[0,1,1]]}},
+      {{"type": "quad", "material": "white", "vertices": [[1,0,1],[0,0,1],[0,1,1],[1,1,1]]}},
+      {{"type": "quad", "material": "white", "vertices": [[0,0,0],[1,0,0],[1,1,0],[0,1,0]]}},
+      {{"type": "quad", "material": "white", "vertices": [[0,0,0],[0,1,0],[0,1,1],[0,0,1]]}},
+      {{"type": "quad", "material": "white", "vertices": [[1,0,0],[1,0,1],[1,1,1],[1,1,0]]}},
+      {{"type": "quad", "material": "lamp", "vertices": [[0.4,0.999,0.4],[0.6,0.999,0.4],[0.6,0.999,0.6],[0.4,0.999,0.6]]}}
+    ]}})", size);
+}
+
+// Which wall of the unit box pixel (x, y)'s centre ray leaves through (0 floor,
+// 1 ceiling, 2 back, 4 left, 5 right), -1 within 1.5% of an edge of the box.
+int box_wall(const PinholeCamera& camera, int x, int y) {
+  const Ray ray = camera.ray(float(x) + 0.5f, float(y) + 0.5f);
+  float best = std::numeric_limits<float>::infinity();
+  int wall = -1;
+  const int ids[3][2] = {{4, 5}, {0, 1}, {3, 2}};  // per axis: the plane at 0, at 1
+  for (int a = 0; a < 3; ++a)
+    for (int k = 0; k < 2; ++k) {
+      const float d = ray.dir[a];
+      if (d == 0) continue;
+      const float t = (float(k) - ray.origin[a]) / d;
+      if (t > 0 && t < best) {
+        best = t;
+        wall = ids[a][k];
+      }
+    }
+  const Vec3 p = ray.origin + ray.dir * best;
+  int near_edges = 0;
+  for (int a = 0; a < 3; ++a) near_edges += (p[a] < 0.015f || p[a] > 0.985f) ? 1 : 0;
+  return near_edges > 1 ? -1 : wall;
+}
+
+// Proves gathering reads each wall of a closed box as the path tracer does
+// within 1% (eps 1e-4), plus four standard errors of the two means. The
+// errors before the contacts, shares and reading elements through their
+// children: ceiling -1.4%, walls -0.7..-0.8% (-1.5%, -1.1..-1.2% with the
+// shares alone); measured -0.7..-0.8% every wall, the ceiling included.
+TEST(GatherPlain, ClosedBoxWallsMatchThePathTracer) {
+  const auto t0 = std::chrono::steady_clock::now();
+  constexpr int kSize = 48;
+  const Scene scene = parse_or_die(unit_box_scene(kSize));
+  const RadiositySolution sol = solve_or_die(scene, 1e-4, 6);
+  const Gathered g = gather(scene, sol, gather_options(16));
+  const Traced ref = path_trace(scene, 1024, 7);
+  const PinholeCamera camera(scene.camera, kSize, kSize);
+  double gs[6] = {}, ps[6] = {}, var[6] = {};
+  int count[6] = {};
+  for (int y = 0; y < kSize; ++y)
+    for (int x = 0; x < kSize; ++x) {
+      const int w = box_wall(camera, x, y);
+      if (w < 0) continue;
+      gs[w] += luminance(g.image.at(x, y));
+      ps[w] += luminance(ref.image.at(x, y));
+      const Rgb v = ref.variance.at(x, y);
+      var[w] += double(v.r + v.g + v.b) / 9.0;
+      ++count[w];
+    }
+  for (const int w : {0, 1, 2, 4, 5}) {
+    ASSERT_GT(count[w], 50) << "wall " << w;
+    const double ratio = gs[w] / ps[w];
+    const double sigma = std::sqrt(var[w]) / ps[w];
+    std::printf("closed box, wall %d (%d pixels): gather / path %.4f (path sigma %.4f)\n", w, count[w], ratio, sigma);
+    EXPECT_NEAR(ratio, 1.0, 0.01 + 4 * sigma) << "wall " << w;
+  }
+  std::printf("closed box: %.2f s\n", seconds_since(t0));
+}
+
+}  // namespace
+}  // namespace loom::render
