@@ -57,6 +57,9 @@ inline constexpr int kMaxCellDepth = 3;
 // An element is refined when what it brings times its children's spread of
 // radiance exceeds this fraction of the leaf's eps-gather bound.
 inline constexpr float kSpreadFraction = 0.05f;
+// An emitter (initial patch) is put on a textured leaf's gathering list when it
+// brings more than this fraction of the leaf's eps-gather bound.
+inline constexpr float kListEmitterFraction = 0.01f;
 // A cell is split when the stored light at its centre departs from its
 // corners' mean by more than this fraction of the leaf's eps-gather bound.
 inline constexpr float kCellFraction = 1.0f;

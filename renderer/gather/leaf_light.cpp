@@ -165,8 +165,11 @@ LeafGather Gatherer::build_leaf(uint32_t id, GatherCounters& counters) const {
     // Emitters seen by a textured leaf are traced from every shading point
     // (next-event estimation): binned, their light would reach the micro-
     // geometry from its bin's whole solid angle rather than from where they
-    // are, which at grazing angles shadows it wrongly.
-    if (directional && j < sol_.patch_count() && !nodes_[j].emitted_exitance.is_black()) {
+    // are, which at grazing angles shadows it wrongly. Those that bring less
+    // than kListEmitterFraction of the bound are binned as before, so that an
+    // emitting mesh of many small triangles does not cost a ray per triangle.
+    if (directional && j < sol_.patch_count() && !nodes_[j].emitted_exitance.is_black() &&
+        most > kListEmitterFraction * threshold) {
       g.list.push_back(j);
       continue;
     }
