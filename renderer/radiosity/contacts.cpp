@@ -43,9 +43,10 @@ bool meet_plane(const Quad& other, Vec3 c, Vec3 n, float tolerance, Vec3& a, Vec
   return true;
 }
 
-// Splits `piece` by the line through a and b when the segment [a, b] crosses
-// it from one side to the opposite one, both crossings at least `margin` from
-// the corners; true with the two parts in `first` and `second`.
+// Splits `piece` by the line through a and b when the line crosses it from
+// one side to the opposite one, both crossings at least `margin` from the
+// corners, and the contact [a, b] runs along the chord for at least `margin`;
+// true with the two parts in `first` and `second`.
 bool split_piece(const Quad& piece, Vec3 n, Vec3 a, Vec3 b, float tolerance, float margin, Quad& first,
                  Quad& second) {
   const Vec3 d = b - a;
