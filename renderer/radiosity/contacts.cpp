@@ -120,6 +120,28 @@ std::vector<std::array<Vec3, 2>> merge_collinear(std::vector<std::array<Vec3, 2>
   return segments;
 }
 
+// The outline of `other` on the plane through c with unit normal n, when
+// `other` lies parallel to the plane and nearer to it than kNearFraction of
+// its own width (but not in it): its four sides projected, appended to
+// `segments`. Such a surface hides its footprint from the light on its far
+// side as a contact would (a lamp hanging under a ceiling).
+void near_outline(const Quad& other, Vec3 c, Vec3 n, float tolerance,
+                  std::vector<std::array<Vec3, 2>>& segments) {
+  const Vec3 raw = cross(other[1] - other[0], other[3] - other[0]);
+  const float area = length(raw);
+  if (!(area > 0) || !std::isfinite(area)) return;
+  if (std::fabs(dot(raw / area, n)) < kNearParallel) return;
+  const float reach = kNearFraction * std::sqrt(area);
+  for (const Vec3& p : other) {
+    const float h = std::fabs(dot(p - c, n));
+    if (h <= tolerance || h > reach) return;
+  }
+  for (size_t i = 0; i < 4; ++i) {
+    const Vec3 a = other[i], b = other[(i + 1) % 4];
+    segments.push_back({a - n * dot(a - c, n), b - n * dot(b - c, n)});
+  }
+}
+
 }  // namespace
 
 std::vector<Quad> split_at_contacts(const Quad& quad, const std::vector<Quad>& others, float tolerance,
@@ -132,7 +154,10 @@ std::vector<Quad> split_at_contacts(const Quad& quad, const std::vector<Quad>& o
   std::vector<std::array<Vec3, 2>> segments;
   for (const Quad& other : others) {
     Vec3 a, b;
-    if (meet_plane(other, quad[0], n, tolerance, a, b)) segments.push_back({a, b});
+    if (meet_plane(other, quad[0], n, tolerance, a, b))
+      segments.push_back({a, b});
+    else
+      near_outline(other, quad[0], n, tolerance, segments);
   }
   for (const auto& [a, b] : merge_collinear(std::move(segments), tolerance)) {
     if (pieces.size() >= kMaxContactPieces) break;

@@ -22,6 +22,13 @@ using Quad = std::array<Vec3, 4>;
 // scene's bounding-box diagonal.
 inline constexpr float kContactTolerance = 1e-5f;
 inline constexpr float kContactMinWidth = 1e-3f;
+// A quad parallel to the face (normals within kNearParallel of each other, as
+// a cosine) whose corners all lie nearer to its plane than kNearFraction of
+// its own width (the square root of its area) cuts it along its projected
+// outline: it hides its footprint from the light on its far side, as a lamp
+// hanging under a ceiling does.
+inline constexpr float kNearParallel = 0.999f;
+inline constexpr float kNearFraction = 0.05f;
 // Cuts stop once a quad is in this many pieces.
 inline constexpr size_t kMaxContactPieces = 64;
 
@@ -33,8 +40,9 @@ inline constexpr size_t kMaxContactPieces = 64;
 // one side to the opposite side, so that both parts stay convex quads, the
 // contact runs along the piece for at least `min_width` (a contact ending
 // inside the piece is carried on to its sides), and neither part is thinner
-// than `min_width` (world units). Lines along the quad's own sides (a hinge)
-// are not cuts. The pieces keep the quad's winding and plane; their areas sum
+// than `min_width` (world units). A quad lying parallel and near the face
+// (kNearFraction) counts with its projected outline. Lines along the quad's
+// own sides (a hinge) are not cuts. The pieces keep the quad's winding and plane; their areas sum
 // to the quad's. At most kMaxContactPieces pieces. `tolerance` (world units)
 // is how far from the plane a corner may lie and still count as on it.
 std::vector<Quad> split_at_contacts(const Quad& quad, const std::vector<Quad>& others, float tolerance,

@@ -95,6 +95,27 @@ TEST(Contacts, TwoQuadsThatTogetherSpanAFaceCutIt) {
   EXPECT_NEAR(quad_area(pieces[1]), 1.0f, 1e-5f);
 }
 
+// A lamp (1 x 1, facing down) hanging 0.01 under a 5 x 6 ceiling cuts out its
+// footprint: five pieces, one the lamp's square; hanging 0.1 under it (a
+// tenth of its width, beyond kNearFraction), or tilted, it does not.
+TEST(Contacts, ASurfaceCloseUnderAFaceCutsOutItsFootprint) {
+  const Quad ceiling = {Vec3(0, 3, 0), Vec3(5, 3, 0), Vec3(5, 3, 6), Vec3(0, 3, 6)};
+  auto lamp = [](float y, float tilt) {
+    return Quad{Vec3(2, y, 2.5f), Vec3(3, y + tilt, 2.5f), Vec3(3, y + tilt, 3.5f), Vec3(2, y, 3.5f)};
+  };
+  const std::vector<Quad> pieces = split_at_contacts(ceiling, {lamp(2.99f, 0)}, 1e-4f, 1e-2f);
+  ASSERT_EQ(pieces.size(), 5u);
+  EXPECT_NEAR(total_area(pieces), 30.0f, 1e-3f);
+  int footprint = 0;
+  for (const Quad& q : pieces) {
+    const Vec3 c = (q[0] + q[1] + q[2] + q[3]) * 0.25f;
+    if (std::fabs(c.x - 2.5f) < 1e-4f && std::fabs(c.z - 3) < 1e-4f && std::fabs(quad_area(q) - 1) < 1e-4f) ++footprint;
+  }
+  EXPECT_EQ(footprint, 1);
+  EXPECT_EQ(split_at_contacts(ceiling, {lamp(2.9f, 0)}, 1e-4f, 1e-2f).size(), 1u);
+  EXPECT_EQ(split_at_contacts(ceiling, {lamp(2.99f, -0.2f)}, 1e-4f, 1e-2f).size(), 1u);
+}
+
 TEST(Contacts, PiecesStopAtTheCap) {
   // 100 fins standing across a long floor.
   const Quad floor = {Vec3(0, 0, 0), Vec3(0, 0, 1), Vec3(101, 0, 1), Vec3(101, 0, 0)};

@@ -122,8 +122,9 @@ TEST(RadiosityRobustness, NoLightLeaksPastATJunction) {
   const Scene scene = parse_or_die(t_junction_scene());
   const RadiositySolution sol = solve_or_die(scene, robust_options(1e-4));
   // The floor, ceiling, front and back are cut where the divider meets them
-  // (renderer/radiosity/contacts.h): 9 quads, 13 initial patches.
-  ASSERT_EQ(sol.patch_count(), 13u);
+  // (renderer/radiosity/contacts.h), the ceiling's lit part again around the
+  // outline of the lamp 0.02 under it: 9 quads, 17 initial patches.
+  ASSERT_EQ(sol.patch_count(), 17u);
   EXPECT_EQ(count_bad_leaves(sol), 0);
   double worst_dark = 0, dark_power = 0, lit_min = 1e30;
   size_t dark = 0, leaking = 0;
@@ -195,10 +196,11 @@ std::string small_patches_scene() {
 TEST(RadiosityRobustness, TinyAndSliverPatchesStayFiniteAndBounded) {
   const Scene scene = parse_or_die(small_patches_scene());
   const RadiositySolution sol = solve_or_die(scene, robust_options(1e-4));
-  // 12 quads; the floor is cut where the standing sliver meets it
-  // (renderer/radiosity/contacts.h; the flat sliver it crosses is narrower
-  // than a cut's least length).
-  ASSERT_EQ(sol.patch_count(), 13u);
+  // 12 quads; the floor is cut where the standing sliver meets it and along
+  // the flat sliver's outline 1e-4 over it, the ceiling around the lamp's
+  // outline 0.01 under it (renderer/radiosity/contacts.h; cuts narrower than
+  // a cut's least length are left out).
+  ASSERT_EQ(sol.patch_count(), 19u);
   // The small patches: those of less than a hundredth of a square unit.
   auto small = [&](size_t p) { return sol.nodes()[p].area < 0.01f; };
   EXPECT_EQ(count_bad_leaves(sol), 0);
@@ -381,7 +383,7 @@ TEST(RadiosityRobustness, HugeEpsRefinesNothingAndCreatesNoEnergy) {
   const Scene scene = parse_or_die(t_junction_scene());
   RadiosityOptions o = robust_options(1.0);
   const RadiositySolution sol = solve_or_die(scene, o);
-  ASSERT_EQ(sol.patch_count(), 13u);  // 9 quads, cut at the divider
+  ASSERT_EQ(sol.patch_count(), 17u);  // 9 quads, cut at the divider and the lamp's outline
   const std::vector<RadiosityLeaf> leaves = sol.leaves();
   EXPECT_EQ(leaves.size(), sol.patch_count());
   EXPECT_EQ(sol.nodes().size(), sol.patch_count());

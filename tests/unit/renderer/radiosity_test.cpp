@@ -286,17 +286,19 @@ TEST(RadiosityRoom, SimpleRoomWithMeshesSolvesAndMatchesThePathTracer) {
   Stats rstats;
   auto sol = solve_radiosity(*scene, o, rstats);
   ASSERT_TRUE(sol.is_ok()) << sol.message();
-  ASSERT_EQ(sol->patch_count(), 7u + 12u + 12u);
+  // 7 quads, the ceiling cut in five around the lamp's outline 0.01 under it
+  // (renderer/radiosity/contacts.h), and the meshes' 12 + 12 triangles.
+  ASSERT_EQ(sol->patch_count(), 11u + 12u + 12u);
   for (size_t p = 0; p < sol->patch_count(); ++p) {
     const RadiositySolution::Node& n = sol->nodes()[p];
-    EXPECT_EQ(n.triangle, p >= 7) << "patch " << p;
+    EXPECT_EQ(n.triangle, p >= 11) << "patch " << p;
     for (int side = 0; side < 2; ++side) {
       const Rgb l = sol->patch_radiance(p, side);
       for (int c = 0; c < 3; ++c) EXPECT_TRUE(std::isfinite(l[c]) && l[c] >= 0) << "patch " << p << " side " << side;
     }
     // Mesh faces are outward (their winding); all but the bottoms (on the floor,
     // front facing down) see the panel or the lit room.
-    if (p >= 7) {
+    if (p >= 11) {
       EXPECT_EQ(n.emitted_exitance.max_component(), 0.0f) << "patch " << p;
       if (n.normal.y > -0.5f) {
         const Rgb l = sol->patch_radiance(p, 0);
@@ -305,8 +307,8 @@ TEST(RadiosityRoom, SimpleRoomWithMeshesSolvesAndMatchesThePathTracer) {
     }
   }
   // The cube's faces take the MTL's oak, the column's the scene's plaster.
-  EXPECT_NEAR(sol->nodes()[7].albedo.r, 0.60f, 1e-6f);
-  EXPECT_NEAR(sol->nodes()[19].albedo.r, 0.75f, 1e-6f);
+  EXPECT_NEAR(sol->nodes()[11].albedo.r, 0.60f, 1e-6f);
+  EXPECT_NEAR(sol->nodes()[23].albedo.r, 0.75f, 1e-6f);
 
   constexpr int kWidth = 32, kHeight = 24;
   auto ref = path_reference(*rs, scene->camera, 512, kWidth, kHeight);

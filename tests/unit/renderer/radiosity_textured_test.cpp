@@ -337,7 +337,9 @@ TEST(RadiosityTexturedGrid, LightCrossesTheGridByItsTransparency) {
   const RadiositySolution open = solve_or_die(parse_or_die(grid_box(Divider::kNone)), textured_options());
   const RadiositySolution gridded = solve_or_die(parse_or_die(grid_box(Divider::kGrid)), textured_options());
   const RadiositySolution closed = solve_or_die(parse_or_die(grid_box(Divider::kOpaque)), textured_options());
-  ASSERT_EQ(gridded.patch_count(), 11u + 16u);
+  // 11 quads, one cut in five around the lamp's outline just under it
+  // (renderer/radiosity/contacts.h), and the grid's 16 tiles.
+  ASSERT_EQ(gridded.patch_count(), 15u + 16u);
   EXPECT_EQ(count_bad_leaves(gridded), 0);
   const double p_open = right_power(open), p_grid = right_power(gridded), p_closed = right_power(closed);
   const double ratio = p_grid / p_open;
