@@ -1229,10 +1229,11 @@ int box_wall(const PinholeCamera& camera, int x, int y) {
 }
 
 // Proves gathering reads each wall of a closed box as the path tracer does
-// within 1% (eps 1e-4), plus four standard errors of the two means. The
-// errors before the contacts, shares and reading elements through their
+// within 0.5% (eps 1e-4), plus four standard errors of the path tracer's mean.
+// The errors before the contacts, shares and reading elements through their
 // children: ceiling -1.4%, walls -0.7..-0.8% (-1.5%, -1.1..-1.2% with the
-// shares alone); measured -0.7..-0.8% every wall, the ceiling included.
+// shares alone); then -0.7..-0.8% every wall until the lamp hanging 1e-3 under
+// the ceiling cut out its footprint there; measured -0.2..+0.04%.
 TEST(GatherPlain, ClosedBoxWallsMatchThePathTracer) {
   const auto t0 = std::chrono::steady_clock::now();
   constexpr int kSize = 48;
@@ -1258,7 +1259,7 @@ TEST(GatherPlain, ClosedBoxWallsMatchThePathTracer) {
     const double ratio = gs[w] / ps[w];
     const double sigma = std::sqrt(var[w]) / ps[w];
     std::printf("closed box, wall %d (%d pixels): gather / path %.4f (path sigma %.4f)\n", w, count[w], ratio, sigma);
-    EXPECT_NEAR(ratio, 1.0, 0.01 + 4 * sigma) << "wall " << w;
+    EXPECT_NEAR(ratio, 1.0, 0.005 + 4 * sigma) << "wall " << w;
   }
   std::printf("closed box: %.2f s\n", seconds_since(t0));
 }
