@@ -163,9 +163,6 @@ Status write_error_map(const std::filesystem::path& path, const Image& reference
   return write_png_rgb8(path, reference.width(), reference.height(), *rgb);
 }
 
-}  // namespace loom
-
-namespace loom {
 
 Result<std::vector<RegionComparison>> compare_regions(const Image& reference, const Image& test, const Image& ids) {
   LOOM_RETURN_IF_ERROR(check_comparable(reference, test));

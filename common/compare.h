@@ -87,9 +87,6 @@ Result<std::vector<unsigned char>> error_map_rgb8(const Image& reference, const 
 Status write_error_map(const std::filesystem::path& path, const Image& reference,
                        const Image& test, const ErrorMapRange& range = {});
 
-}  // namespace loom
-
-namespace loom {
 
 // Per-region means: `ids` labels each pixel by its R channel, a whole number k
 // in [1, 999] for region k, with k^2 in its G channel (0, a value that is not

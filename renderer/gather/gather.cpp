@@ -50,8 +50,6 @@ Status Gatherer::open() {
     if (!options_.virtual_ray_tracing || h.triangle_count == 0 || !(h.z_max > h.z_min)) continue;
     auto micro = read_micro_geometry(pack);
     if (!micro) return micro.status();
-    auto shadows = pack.shadow_maps();
-    if (!shadows) return shadows.status();
     auto interreflection = pack.interreflection();
     if (!interreflection) return interreflection.status();
     // Textures naming one pack share its mapping (the solver's) and its tracer.
@@ -63,7 +61,6 @@ Status Gatherer::open() {
       ++tracer_count_;
     }
     t.micro = shared;
-    t.shadows = *shadows;
     t.interreflection = *interreflection;
     for (uint32_t m : micro->face_materials) {
       t.reflectance.push_back(micro->materials[m].reflectance);

@@ -60,9 +60,6 @@ inline constexpr float kSpreadFraction = 0.05f;
 // An emitter (initial patch) is put on a textured leaf's gathering list when it
 // brings more than this fraction of the leaf's eps-gather bound.
 inline constexpr float kListEmitterFraction = 0.01f;
-// A cell is split when the stored light at its centre departs from its
-// corners' mean by more than this fraction of the leaf's eps-gather bound.
-inline constexpr float kCellFraction = 1.0f;
 struct GatherCell {
   int i = 0, j = 0, size = 0;         // grid position and side, in finest cells
   int32_t first_child = -1;           // four consecutive cells, (u, v) order
@@ -90,13 +87,13 @@ struct LeafGather {
 };
 
 // One texture as the gathering reads it: the solver's tables plus, for virtual
-// ray tracing, the periodic micro-geometry, its materials, shadow maps and F_i.
+// ray tracing, the periodic micro-geometry, its materials and F_i (the pack's
+// self-shadow bits are not read: occlusion rays are traced instead).
 struct GatherTexture {
   const RadiosityTexture* tables = nullptr;
   std::string name;
   int levels = 1;  // levels used (from the top)
   std::shared_ptr<const PeriodicTracer> micro;  // shared by the textures of one pack
-  ShadowMapView shadows;
   InterreflectionView interreflection;
   std::vector<Rgb> reflectance, transmittance;  // per micro-triangle
   // Per sphere bin, tile frame: the integral of the direction over the bin, so

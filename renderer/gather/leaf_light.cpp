@@ -227,7 +227,7 @@ LeafGather Gatherer::build_leaf(uint32_t id, GatherCounters& counters) const {
     const size_t centre = evaluate(cell.i + h, cell.j + h);
     float corners = 0;
     for (size_t k : cell.point) corners += total_at(k);
-    if (!(std::fabs(total_at(centre) - 0.25f * corners) > kCellFraction * threshold)) {
+    if (!(std::fabs(total_at(centre) - 0.25f * corners) > threshold)) {
       g.cells[c].centre = int64_t(centre);
       continue;
     }

@@ -70,8 +70,8 @@ Rgb Gatherer::shade_textured(uint32_t patch, const Hit& hit, const Ray& ray, flo
   interpolate(leaf, g, uv, incoming);
   const Vec3 x = ray.origin + ray.dir * hit.t;
   add_gathering(leaf, &tx.tables->bins, g, x, leaf.normal, incoming, rng,
-                [&](Vec3 normal, Vec3, Vec3 y, uint32_t root) {
-                  return scene_visibility(x, normal, y, patch, root, scratch.counters);
+                [&](Vec3 normal, Vec3, Vec3 y, uint32_t emitter_root) {
+                  return scene_visibility(x, normal, y, patch, emitter_root, scratch.counters);
                 });
 
   float t0 = 0, t1 = 0;
@@ -100,8 +100,8 @@ Rgb Gatherer::shade_plain(uint32_t patch, const Hit& hit, const Ray& ray, Rng& r
   Rgb incoming[2];
   interpolate(leaf, g, uv, incoming);
   const Vec3 x = ray.origin + ray.dir * hit.t;
-  add_gathering(leaf, nullptr, g, x, leaf.normal, incoming, rng, [&](Vec3 normal, Vec3, Vec3 y, uint32_t root) {
-    return scene_visibility(x, normal, y, patch, root, scratch.counters);
+  add_gathering(leaf, nullptr, g, x, leaf.normal, incoming, rng, [&](Vec3 normal, Vec3, Vec3 y, uint32_t emitter_root) {
+    return scene_visibility(x, normal, y, patch, emitter_root, scratch.counters);
   });
   const int side = dot(leaf.normal, ray.dir) < 0 ? 0 : 1;
   Rgb l = (leaf.albedo * incoming[side] + leaf.transmittance * incoming[1 - side]) * kInvPi;

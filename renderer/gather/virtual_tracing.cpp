@@ -35,7 +35,7 @@ VirtualHit trace_virtual(const TileMap& map, int i, int j, const PeriodicTracer&
   // upper side) would otherwise sit at the segment's very start, where the
   // rounding of the mapped entry point can put it behind the ray, which then
   // sees the sample from inside.
-  const float pad = kSlabPad * std::max(micro.z_max() - micro.z_min(), 1.0f);
+  const float pad = slab_pad(micro);
   const float entry_z = dh < 0 ? micro.z_max() + pad : micro.z_min() - pad;
   const float exit_z = dh < 0 ? micro.z_min() - pad : micro.z_max() + pad;
   const float t_entry = std::max((entry_z - h0) / dh, std::max(ray.tmin, 0.0f));
@@ -130,7 +130,7 @@ Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float spread, int de
     // the slab: starting at the micro-surface, a grazing ray would cross the
     // neighbouring tiles' patches and be shadowed twice (by the micro-geometry
     // it traced and by their transparency).
-    const float pad = kSlabPad * std::max(micro.z_max() - micro.z_min(), 1.0f);
+    const float pad = slab_pad(micro);
     const float hx = dot(x - map->quad()[0], map->normal()) / map->tile_size();
     auto scene_transmission = [&](Vec3 wd, Vec3 y, uint32_t emitter_root) {
       const float dh = dot(wd, map->normal()) / map->tile_size();
@@ -153,8 +153,8 @@ Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float spread, int de
     // off leaves every other random number of the image where it was.
     Rng fi_rng(rng.next_u64(), kInterreflectionStream);
     Rng shadow_rng(rng.next_u64(), kSelfShadowStream);
-    add_gathering(leaf, nullptr, g, x, facing, listed, rng, [&](Vec3, Vec3 wd, Vec3 y, uint32_t root) {
-      return shadows && !micro_visible(wd) ? 0.0f : scene_transmission(wd, y, root);
+    add_gathering(leaf, nullptr, g, x, facing, listed, rng, [&](Vec3, Vec3 wd, Vec3 y, uint32_t emitter_root) {
+      return shadows && !micro_visible(wd) ? 0.0f : scene_transmission(wd, y, emitter_root);
     });
     for (size_t k = 0; f && k < g.list.size(); ++k) {
       const uint32_t j = g.list[k];
@@ -168,10 +168,10 @@ Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float spread, int de
       for (int r = 0; r < list_rays; ++r) {
         const Vec3 y = point_on(em, fi_rng);
         const Vec3 wd = normalize(y - x);
-        const float v = scene_transmission(wd, y, em.root);
-        if (!(v > 0)) continue;
+        const float seen = scene_transmission(wd, y, em.root);
+        if (!(seen > 0)) continue;
         const size_t s = size_t(tx.tables->bins.sphere_bin_of(to_local(leaf, wd)));
-        inter += l * Rgb(f[3 * s], f[3 * s + 1], f[3 * s + 2]) * (kPi * toward * v / float(list_rays));
+        inter += l * Rgb(f[3 * s], f[3 * s + 1], f[3 * s + 2]) * (kPi * toward * seen / float(list_rays));
       }
     }
     const Vec3 facing_local = to_local(leaf, facing);
@@ -217,9 +217,7 @@ Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float spread, int de
         if (!(weight[s] > 0)) continue;  // rounding ran past the last bin with weight
         const float bv = shadow_rng.uniform();  // second coordinate first, as in every build (see rng.h)
         const float bu = shadow_rng.uniform();
-        const Vec3 local = tx.tables->bins.sphere_direction(int(s), bu, bv);
-        const Vec3 bitangent = cross(leaf.normal, leaf.tangent);
-        const Vec3 wd = leaf.tangent * local.x + bitangent * local.y + leaf.normal * local.z;
+        const Vec3 wd = from_local(leaf, tx.tables->bins.sphere_direction(int(s), bu, bv));
         if (!micro_visible(wd)) continue;
         const float c = dot(facing_local, tx.bin_vector[s]);
         const Rgb value = incoming[s] * (tx.inv_proj[s] * std::fabs(c) * total / (weight[s] * float(rays)));

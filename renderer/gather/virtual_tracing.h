@@ -4,6 +4,7 @@
 // places the explicit scene, so that both see the same surfaces.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 
 #include "common/embree.h"
@@ -26,9 +27,12 @@ struct VirtualHit {
   uint32_t queries = 0;            // Embree queries made
 };
 
-// The slab is entered and left this far (times its thickness, at least one
-// tile unit's worth) outside its faces.
+// The slab is entered and left this far outside its faces: kSlabPad times
+// its thickness, or tile units for a slab thinner than one (slab_pad).
 inline constexpr float kSlabPad = 1e-3f;
+inline float slab_pad(const PeriodicTracer& micro) {
+  return kSlabPad * std::max(micro.z_max() - micro.z_min(), 1.0f);
+}
 
 // Traces `ray` (world; its origin before or inside the slab, tmin honoured)
 // through the slab over tile (i, j) of `map`: from where it enters the slab

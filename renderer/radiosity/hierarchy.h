@@ -108,5 +108,9 @@ inline Vec3 to_local(const RadiosityNode& n, Vec3 d) {
   const Vec3 bitangent = cross(n.normal, n.tangent);
   return {dot(d, n.tangent), dot(d, bitangent), dot(d, n.normal)};
 }
+// The world direction of `local`, given in the node's tile frame (to_local's inverse).
+inline Vec3 from_local(const RadiosityNode& n, Vec3 local) {
+  return n.tangent * local.x + cross(n.normal, n.tangent) * local.y + n.normal * local.z;
+}
 
 }  // namespace loom::render
