@@ -110,19 +110,52 @@ std::array<Rgb, 2> RadiositySolver::exitance_of(uint32_t n) const {
   return b;
 }
 
-// Pushes gathered irradiance down unchanged (per side and incident bin), pulls
-// radiance up as the area-weighted mean. `change` collects the leaves'
-// relative change of exitance.
+namespace {
+
+// The bilinear through four quadrant means (at u, v = 1/4 and 3/4) has, at the
+// corner (0 or 1) on one axis, the weights 1.5 (its own quadrant) and -0.5.
+constexpr float kCornerWeight[2][2] = {{1.5f, -0.5f}, {-0.5f, 1.5f}};
+
+// The bilinear field with corner values c (index j * 2 + i at u = i, v = j), at (u, v).
+inline Rgb bilinear(const Rgb* const c[4], size_t k, float u, float v) {
+  return c[0][k] * ((1 - u) * (1 - v)) + c[1][k] * (u * (1 - v)) + c[2][k] * ((1 - u) * v) + c[3][k] * (u * v);
+}
+
+inline Rgb non_negative(const Rgb& x) { return Rgb(std::max(x.r, 0.0f), std::max(x.g, 0.0f), std::max(x.b, 0.0f)); }
+
+}  // namespace
+
+// Pushes gathered irradiance down as a bilinear field over each node (per side
+// and incident bin; the corner values of the bilinear through the quadrant
+// shares of a node's links, plus what its ancestors pushed, restricted to the
+// node), so a leaf far below the node that holds a link gets the light at its
+// own place, not its ancestor's quadrant mean. A leaf shades the field's mean
+// (clamped at 0 where the extrapolation to a corner went below) into outgoing
+// radiance; radiance is pulled up as the area-weighted mean of the children.
+// `change` collects the leaves' relative change of exitance.
 void RadiositySolver::push_pull(uint32_t n, const Rgb* from_above, float floor, double& change) {
   const size_t values = 2 * size_t(nodes_[n].bins);
+  // The node's field: four corners of `values` each.
+  std::vector<Rgb> field(4 * values);
+  const Rgb* own = &gathered[nodes_[n].offset];
+  const Rgb* dev = deviation_offset[n] >= 0 ? &deviation[size_t(deviation_offset[n])] : nullptr;
+  for (size_t c = 0; c < 4; ++c)
+    for (size_t k = 0; k < values; ++k) {
+      Rgb x = from_above[c * values + k] + own[k];
+      if (dev)
+        for (size_t q = 0; q < 4; ++q) x += dev[q * values + k] * (kCornerWeight[c & 1][q & 1] * kCornerWeight[c >> 1][q >> 1]);
+      field[c * values + k] = x;
+    }
   std::vector<Rgb> h(values);
-  for (size_t k = 0; k < values; ++k) h[k] = from_above[k] + gathered[nodes_[n].offset + k];
+  for (size_t k = 0; k < values; ++k)
+    h[k] = (field[k] + field[values + k] + field[2 * values + k] + field[3 * values + k]) * 0.25f;
   {
     Node& node = nodes_[n];
     node.irradiance = {};
-    for (size_t k = 0; k < values; ++k) node.irradiance[k < values / 2 ? 0 : 1] += h[k];
+    for (size_t k = 0; k < values; ++k) node.irradiance[k < values / 2 ? 0 : 1] += non_negative(h[k]);
   }
   if (nodes_[n].first_child < 0) {
+    for (Rgb& x : h) x = non_negative(x);
     const std::array<Rgb, 2> before = nodes_[n].exitance;
     shade(n, h.data());
     const std::array<Rgb, 2> after = exitance_of(n);
@@ -134,20 +167,19 @@ void RadiositySolver::push_pull(uint32_t n, const Rgb* from_above, float floor, 
     nodes_[n].exitance = after;
     return;
   }
+  const Rgb* const corner[4] = {&field[0], &field[values], &field[2 * values], &field[3 * values]};
   std::vector<Rgb> sum(values);
+  std::vector<Rgb> below(4 * values);
   float area = 0;
   std::array<Rgb, 2> exitance{};
-  const Rgb* dev = deviation_offset[n] >= 0 ? &deviation[size_t(deviation_offset[n])] : nullptr;
-  std::vector<Rgb> hq(dev ? values : 0);
   for (uint32_t q = 0; q < 4; ++q) {
     const auto child = uint32_t(nodes_[n].first_child) + q;
-    if (dev) {
-      // The child's own share of this node's links (transfer.h, RadiosityLink::share).
-      for (size_t k = 0; k < values; ++k) hq[k] = h[k] + dev[q * values + k];
-      push_pull(child, hq.data(), floor, change);
-    } else {
-      push_pull(child, h.data(), floor, change);
+    // The child's corners on the node's field: u, v in {0, 1/2, 1}.
+    for (size_t c = 0; c < 4; ++c) {
+      const float u = 0.5f * float((q & 1) + (c & 1)), v = 0.5f * float((q >> 1) + (c >> 1));
+      for (size_t k = 0; k < values; ++k) below[c * values + k] = bilinear(corner, k, u, v);
     }
+    push_pull(child, below.data(), floor, change);
     const float a = nodes_[child].area;
     const Rgb* l = &rad_[nodes_[child].offset];
     for (size_t k = 0; k < values; ++k) sum[k] += l[k] * a;
@@ -169,7 +201,7 @@ double RadiositySolver::push_pull_all(float floor) {
                       double& change = changes.local();
                       std::vector<Rgb> zero;
                       for (uint32_t p = range.begin(); p != range.end(); ++p) {
-                        zero.assign(2 * size_t(nodes_[p].bins), Rgb());
+                        zero.assign(4 * 2 * size_t(nodes_[p].bins), Rgb());
                         push_pull(p, zero.data(), floor, change);
                       }
                     });

@@ -15,6 +15,7 @@
 
 #include "formats/scene.h"
 #include "renderer/radiosity/radiosity.h"
+#include "renderer/radiosity/form_factor.h"
 #include "tests/unit/renderer/test_scenes.h"
 
 namespace loom::render {
@@ -312,15 +313,16 @@ TEST(RadiosityRobustness, EmitterTouchingItsReceiverStaysBelowAHemisphere) {
 // physical bound at a 90 degree hinge: a point at distance s from a perpendicular
 // half-plane of radiance Le receives pi Le (1 - s / sqrt(s^2 + h^2)) / 2 <= pi Le / 2
 // (the half-plane's form factor is below 1/2), so no floor leaf may exceed 0.5 pi Le.
-// The solver gives 0.45 pi Le at max_depth 3 but 0.54 at max_depth 6 and 0.60 at 9
-// (eps 1e-4; 0.64 at both before links pushed each child its own quadrant's
-// share and the oracle refined links of uneven shares) on the leaves along the
-// hinge, while the floor's mean stays right (0.2002 against 0.2000). Each
-// point-to-polygon form factor is exact (at most 0.497 from the hinge leaves'
-// points); the excess comes from mixing levels: a leaf inherits the links its
-// ancestors hold, evaluated over their quadrants, some of whose points sit
-// closer to part of the emitter than the leaf's own. The links left carry too
-// little power for either rule of the oracle, so the error is local.
+// The solver gives 0.451 pi Le at max_depth 3, 0.5001 at 6 and 0.520 at 9 (eps
+// 1e-4; 0.54 and 0.60 when a leaf got its ancestors' quadrant means, 0.64 before
+// links carried shares at all), while the floor's mean stays right (0.2002
+// against 0.2000). What is left comes from links held by coarse ancestors whose
+// emitter stands next to the hinge but beside the leaf: their form factor falls
+// to 0 at the hinge (the emitter is seen edge-on) over a length shorter than the
+// ancestor, which no bilinear over its quadrants follows. Each such link carries
+// under a millionth of the emitted power, so neither rule of the oracle refines
+// it; a rule relative to the receiver's own irradiance (tried) refines leaves
+// still nearer the hinge, whose error is larger (0.54 to 0.58 at max_depth 9).
 TEST(RadiosityRobustness, DISABLED_EmitterAtAHingeStaysBelowAHalfPlane) {
   for (const int depth : {3, 6, 9}) {
     const TouchingResult r = solve_touching(false, depth);
@@ -328,6 +330,50 @@ TEST(RadiosityRobustness, DISABLED_EmitterAtAHingeStaysBelowAHalfPlane) {
                 r.leaves, r.worst_ratio, r.mean_ratio);
     EXPECT_LE(r.worst_ratio, 0.5) << "max_depth " << depth;
   }
+}
+
+// Proves that light a link brings onto a large receiver reaches each of its
+// descendants where it lands, at the L's hinge, against the exact answer: every
+// floor leaf's irradiance over pi Le is the area mean of the point-to-polygon
+// form factor toward the emitter over the leaf (Lambert's formula, 16 x 16
+// points; nothing occludes, the emitter's albedo is 0). Before the push-down
+// carried each link's quadrant shares on as a bilinear field, a leaf got its
+// ancestor's quadrant mean: the worst leaf read +8.8% at max_depth 6 (+20% at
+// 9); measured since: +1.6% (+4.7% at 9, the hinge test above).
+TEST(RadiosityRobustness, HingeLeavesMatchTheirExactFormFactor) {
+  const Scene scene = parse_or_die(touching_scene(false));
+  RadiosityOptions o = robust_options(1e-4);
+  o.max_depth = 6;
+  const RadiositySolution sol = solve_or_die(scene, o);
+  ASSERT_EQ(sol.patch_count(), 2u);
+  const std::array<Vec3, 4> lamp = {Vec3{0, 0, 0}, Vec3{0, 1, 0}, Vec3{0, 1, 1}, Vec3{0, 0, 1}};
+  double worst = 0, worst_x = 0;
+  size_t leaves = 0;
+  for (const RadiosityLeaf& l : sol.leaves()) {
+    if (l.root != 0) continue;
+    ++leaves;
+    double exact = 0;
+    constexpr int m = 16;
+    for (int j = 0; j < m; ++j)
+      for (int i = 0; i < m; ++i) {
+        const float s = (float(i) + 0.5f) / m, t = (float(j) + 0.5f) / m;
+        const Vec3 p = l.corners[0] * ((1 - s) * (1 - t)) + l.corners[1] * (s * (1 - t)) + l.corners[2] * (s * t) +
+                       l.corners[3] * ((1 - s) * t);
+        exact += double(point_polygon_form_factor(p, Vec3{0, 1, 0}, lamp));
+      }
+    exact /= m * m;
+    const double e = double(l.irradiance_front.max_component()) / (kPiD * double(kTouchLe));
+    const double error = std::fabs(e - exact) / exact;
+    if (error > worst) {
+      worst = error;
+      worst_x = double(centroid(l).x);
+    }
+  }
+  std::printf("hinge, max_depth 6: %zu floor leaves, worst relative error against the exact form factor %.4f "
+              "(leaf centre x = %.4f)\n",
+              leaves, worst, worst_x);
+  ASSERT_GT(leaves, 100u);
+  EXPECT_LE(worst, 0.02);
 }
 
 // ---------------------------------------------------------------------------
