@@ -103,6 +103,26 @@ int HemisphereBins::sphere_bin_of(Vec3 dir_local) const {
   return static_cast<int>(side) * count() + bin;
 }
 
+HemisphereBins::Bilinear HemisphereBins::sphere_bilinear(Vec3 dir_local) const {
+  const int side = dir_local.z >= 0 ? 0 : 1;
+  const Square sq = hemisphere_to_square_d(dir_local);
+  // Position among the bin centres: centre k sits at k + 0.5 bins.
+  const auto axis = [this](double x, int& k0, float& frac) {
+    const double p = std::clamp(x * n_ - 0.5, 0.0, double(n_ - 1));
+    k0 = std::min(int(p), n_ - 1);
+    frac = float(p - k0);
+    if (k0 == n_ - 1) frac = 0;
+  };
+  int c0 = 0, r0 = 0;
+  float fc = 0, fr = 0;
+  axis(sq.s, c0, fc);
+  axis(sq.t, r0, fr);
+  const int c1 = std::min(c0 + 1, n_ - 1), r1 = std::min(r0 + 1, n_ - 1);
+  const int base = side * count();
+  return {{base + r0 * n_ + c0, base + r0 * n_ + c1, base + r1 * n_ + c0, base + r1 * n_ + c1},
+          {(1 - fc) * (1 - fr), fc * (1 - fr), (1 - fc) * fr, fc * fr}};
+}
+
 Vec3 HemisphereBins::direction(int bin, Side side, float u, float v) const {
   LOOM_CHECK_GE(bin, 0);
   LOOM_CHECK_LT(bin, count());

@@ -41,6 +41,16 @@ class HemisphereBins {
   // Bin of a direction in its hemisphere (z >= 0 front, z < 0 back); `side` out.
   int bin_of(Vec3 dir_local, Side* side = nullptr) const;
   int sphere_bin_of(Vec3 dir_local) const;
+  // The four sphere bins whose centres surround the direction's point of the
+  // square, on its side, with bilinear weights (summing to 1) in the square's
+  // coordinates: a table of values at bin centres read between them. Beyond
+  // the outermost centres (near the horizon and the square's edges) the
+  // weights clamp to the edge, never extrapolate.
+  struct Bilinear {
+    int bins[4];
+    float weights[4];
+  };
+  Bilinear sphere_bilinear(Vec3 dir_local) const;
   // Direction of a point (u,v) in [0,1)^2 inside bin `bin` on `side` (u,v = 0.5: its centre).
   Vec3 direction(int bin, Side side, float u = 0.5f, float v = 0.5f) const;
   Vec3 sphere_direction(int sphere_bin, float u = 0.5f, float v = 0.5f) const;

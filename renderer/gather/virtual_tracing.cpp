@@ -170,8 +170,14 @@ Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float spread, int de
         const Vec3 wd = normalize(y - x);
         const float seen = scene_transmission(wd, y, em.root);
         if (!(seen > 0)) continue;
-        const size_t s = size_t(tx.tables->bins.sphere_bin_of(to_local(leaf, wd)));
-        inter += l * Rgb(f[3 * s], f[3 * s + 1], f[3 * s + 2]) * (kPi * toward * seen / float(list_rays));
+        // F_i was baked at the bins' centre directions: read between them.
+        const HemisphereBins::Bilinear b = tx.tables->bins.sphere_bilinear(to_local(leaf, wd));
+        Rgb fd(0.0f);
+        for (int c = 0; c < 4; ++c) {
+          const float* fs = f + 3 * size_t(b.bins[c]);
+          fd += Rgb(fs[0], fs[1], fs[2]) * b.weights[c];
+        }
+        inter += l * fd * (kPi * toward * seen / float(list_rays));
       }
     }
     const Vec3 facing_local = to_local(leaf, facing);

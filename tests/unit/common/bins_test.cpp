@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -215,6 +216,50 @@ TEST(HemisphereBins, IndexLayoutIsRowTimesNPlusColumn) {
   EXPECT_EQ(bins.bin_of(HemisphereBins::square_to_hemisphere(0.6f, 0.3f)), 1 * 4 + 2);
   // The pole lies on the corner of the four central bins; it falls in the upper one.
   EXPECT_EQ(bins.bin_of(Vec3(0, 0, 1)), 2 * 4 + 2);
+}
+
+// Proves the bilinear read between bin centres reproduces what it must: at a
+// bin's centre that bin alone; any function linear in the square's
+// coordinates exactly between the outermost centres (clamped beyond them);
+// weights that sum to 1 on the direction's own side.
+TEST(HemisphereBins, BilinearReadBetweenCentresIsExactForLinearTables) {
+  for (int n : kSizes) {
+    const HemisphereBins bins(n);
+    std::vector<double> table(size_t(bins.sphere_count()));
+    const auto linear = [](double s, double t, int side) { return 1.0 + 2.0 * s - 3.0 * t + 5.0 * side; };
+    for (int side = 0; side < 2; ++side)
+      for (int b = 0; b < bins.count(); ++b)
+        table[size_t(side * bins.count() + b)] =
+            linear((b % n + 0.5) / n, (b / n + 0.5) / n, side);
+    for (Side side : {Side::kFront, Side::kBack}) {
+      for (int b = 0; b < bins.count(); ++b) {
+        const HemisphereBins::Bilinear w = bins.sphere_bilinear(bins.direction(b, side));
+        double at_centre = 0, sum = 0;
+        for (int c = 0; c < 4; ++c) {
+          at_centre += double(w.weights[c]) * table[size_t(w.bins[c])];
+          sum += double(w.weights[c]);
+        }
+        EXPECT_NEAR(sum, 1.0, 1e-6);
+        EXPECT_NEAR(at_centre, table[size_t(int(side) * bins.count() + b)], 1e-4) << "N = " << n;
+      }
+      Rng rng(uint64_t(n), 5);
+      for (int k = 0; k < 200; ++k) {
+        const double s = rng.uniform(), t = rng.uniform();
+        Vec3 d = HemisphereBins::square_to_hemisphere(float(s), float(t));
+        if (side == Side::kBack) d.z = -d.z;
+        const HemisphereBins::Bilinear w = bins.sphere_bilinear(d);
+        double got = 0;
+        for (int c = 0; c < 4; ++c) {
+          EXPECT_GE(w.weights[c], 0.0f);
+          EXPECT_EQ(w.bins[c] / bins.count(), int(side));
+          got += double(w.weights[c]) * table[size_t(w.bins[c])];
+        }
+        const double lo = 0.5 / n, hi = 1 - 0.5 / n;
+        EXPECT_NEAR(got, linear(std::clamp(s, lo, hi), std::clamp(t, lo, hi), int(side)), 1e-3)
+            << "N = " << n << " at " << s << ", " << t;
+      }
+    }
+  }
 }
 
 TEST(HemisphereBins, BinCentreRoundTrip) {

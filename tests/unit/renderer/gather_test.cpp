@@ -1142,23 +1142,43 @@ std::string lit_wall_scene(const fs::path& pack, float elevation) {
 // grid's tops missed, see TileMap.VirtualRayTracingSeesFacesOnTheSlabTop),
 // -1.6 / -4.9, -1.9 / -8.7: the centroid's majority-vote shadow bit, the
 // lamp's light spread over its bin, F_i missing for listed light, and grazing
-// scene rays shadowed again by the neighbouring tiles.
+// scene rays shadowed again by the neighbouring tiles. The pebbles (inter-
+// reflection a quarter of their light): F_i of the lamp read in its nearest
+// bin gave -0.6 / -2.1% (full pack; -0.6 / -2.0% here), read between the
+// bins' centres -1.0 / -0.5% (-0.7 / -0.9% here); with 4 x 4 bins even that
+// leaves -1.6 / +2.1%, so their test pack has 8 x 8.
 TEST(GatherVirtual, LitWallOfEverySampleMatchesTheExplicitPathTracer) {
   if (!fs::exists(kBake)) GTEST_SKIP() << "loom-bake is not built";
   const auto t0 = std::chrono::steady_clock::now();
   const fs::path dir = fs::path(::testing::TempDir()) / fmt::format("loom_lit_wall_{}", ::getpid());
   fs::create_directories(dir);
-  for (const char* name : {"brick", "wicker", "grid", "textile"}) {
+  // The pebbles, an OpenVDB level set, are generated (coarser) as tools/demo does.
+  const fs::path make_pebbles = fs::path(LOOM_BINARY_DIR) / "tools" / "loom-make-pebbles";
+  const fs::path pebbles = dir / "pebbles.vdb";
+  ASSERT_EQ(std::system(fmt::format("'{}' '{}' --seed 1 --voxels-per-tile 16 >/dev/null 2>&1", make_pebbles.string(),
+                                    pebbles.string())
+                            .c_str()),
+            0);
+  for (const char* name : {"brick", "wicker", "grid", "textile", "pebbles"}) {
     const fs::path pack = dir / (std::string(name) + ".btfpack");
+    const bool level_set = std::string(name) == "pebbles";
     std::string err;
-    ASSERT_EQ(run_bake(kSamples / (std::string(name) + ".obj"), pack, "", &err), 0) << err;
+    if (level_set)  // 8 x 8 bins, loom-bake's default: 4 x 4 leave F_i's bins too coarse (below)
+      ASSERT_EQ(test::run_bake(kBake, pebbles, pack,
+                               "--levels 3 --bins 8 --samples 64 --max-replicas 16 --bounces 100 --microfacets 64 "
+                               "--shadow-rays 16 --form-factor-rays 16 --seed 1 --threads 2 -q",
+                               &err),
+                0)
+          << err;
+    else
+      ASSERT_EQ(run_bake(kSamples / (std::string(name) + ".obj"), pack, "", &err), 0) << err;
     for (const float elevation : {60.0f, 25.0f}) {
       SCOPED_TRACE(fmt::format("{} lit from {} degrees", name, elevation));
       const Scene scene = parse_or_die(lit_wall_scene(pack, elevation));
       const RadiositySolution sol = solve_or_die(scene, 1e-3, 4);
       double g[2];
       for (int k = 0; k < 2; ++k) {
-        GatherOptions o = gather_options(16);
+        GatherOptions o = gather_options(64);
         o.seed = uint64_t(k) + 1;
         const Gathered gathered = gather(scene, sol, o);
         EXPECT_EQ(bad_pixels(gathered.image), 0);
