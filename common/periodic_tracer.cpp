@@ -36,7 +36,7 @@ Result<PeriodicTracer> PeriodicTracer::build(std::span<const Vec3> positions, st
   return tracer;
 }
 
-PeriodicHit PeriodicTracer::trace(Vec3 origin, Vec3 dir) const {
+PeriodicHit PeriodicTracer::trace(Vec3 origin, Vec3 dir, float max_distance) const {
   constexpr float kInf = std::numeric_limits<float>::infinity();
   PeriodicHit result;
   Vec3 o(wrap01(origin.x), wrap01(origin.y), origin.z);
@@ -47,8 +47,10 @@ PeriodicHit PeriodicTracer::trace(Vec3 origin, Vec3 dir) const {
     const float ty = dir.y > 0 ? (1.0f - o.y) / dir.y : (dir.y < 0 ? -o.y / dir.y : kInf);
     const float tz = dir.z > 0 ? (z_max_ - o.z) / dir.z : (dir.z < 0 ? (z_min_ - o.z) / dir.z : kInf);
     const float t_cell = std::max(0.0f, std::min({tx, ty, tz}));
+    const bool last = travelled + t_cell >= max_distance;
     // A hair past the cell boundary so faces lying on it are never missed.
-    const Hit hit = rays_->intersect(Ray{o, dir, 0.0f, t_cell * (1.0f + 1e-6f) + 1e-7f});
+    const float reach = last ? std::max(max_distance - travelled, 0.0f) : t_cell * (1.0f + 1e-6f) + 1e-7f;
+    const Hit hit = rays_->intersect(Ray{o, dir, 0.0f, reach});
     ++result.queries;
     if (hit.valid()) {
       result.end = TraceEnd::kHit;
@@ -57,6 +59,11 @@ PeriodicHit PeriodicTracer::trace(Vec3 origin, Vec3 dir) const {
       result.point = Vec3(wrap01(p.x), wrap01(p.y), p.z);
       result.normal = normalize(hit.ng);
       result.distance = travelled + hit.t;
+      return result;
+    }
+    if (last && !(tz <= tx && tz <= ty && travelled + tz <= max_distance)) {
+      result.end = TraceEnd::kExitSide;
+      result.distance = max_distance;
       return result;
     }
     if (tz <= tx && tz <= ty) {
@@ -77,19 +84,26 @@ PeriodicHit PeriodicTracer::trace(Vec3 origin, Vec3 dir) const {
   return result;
 }
 
-PeriodicTracer::Visibility PeriodicTracer::visibility(Vec3 origin, Vec3 dir) const {
+PeriodicTracer::Visibility PeriodicTracer::visibility(Vec3 origin, Vec3 dir, float max_distance) const {
   constexpr float kInf = std::numeric_limits<float>::infinity();
   Visibility result;
   Vec3 o(wrap01(origin.x), wrap01(origin.y), origin.z);
+  float travelled = 0;
   for (int crossing = 0; crossing < kMaxCellCrossings; ++crossing) {
     // As trace(): the cell's sides and the slab's faces, a hair past the boundary.
     const float tx = dir.x > 0 ? (1.0f - o.x) / dir.x : (dir.x < 0 ? -o.x / dir.x : kInf);
     const float ty = dir.y > 0 ? (1.0f - o.y) / dir.y : (dir.y < 0 ? -o.y / dir.y : kInf);
     const float tz = dir.z > 0 ? (z_max_ - o.z) / dir.z : (dir.z < 0 ? (z_min_ - o.z) / dir.z : kInf);
     const float t_cell = std::max(0.0f, std::min({tx, ty, tz}));
+    const bool last = travelled + t_cell >= max_distance;
+    const float reach = last ? std::max(max_distance - travelled, 0.0f) : t_cell * (1.0f + 1e-6f) + 1e-7f;
     ++result.queries;
-    if (rays_->occluded(Ray{o, dir, 0.0f, t_cell * (1.0f + 1e-6f) + 1e-7f})) {
+    if (rays_->occluded(Ray{o, dir, 0.0f, reach})) {
       result.end = TraceEnd::kHit;
+      return result;
+    }
+    if (last && !(tz <= tx && tz <= ty && travelled + tz <= max_distance)) {
+      result.end = TraceEnd::kExitSide;
       return result;
     }
     if (tz <= tx && tz <= ty) {
@@ -97,6 +111,7 @@ PeriodicTracer::Visibility PeriodicTracer::visibility(Vec3 origin, Vec3 dir) con
       return result;
     }
     o = o + dir * t_cell;
+    travelled += t_cell;
     if (tx <= ty) o.x = dir.x > 0 ? 0.0f : 1.0f;
     if (ty <= tx) o.y = dir.y > 0 ? 0.0f : 1.0f;
     o.x = std::clamp(o.x, 0.0f, 1.0f);
@@ -108,7 +123,7 @@ PeriodicTracer::Visibility PeriodicTracer::visibility(Vec3 origin, Vec3 dir) con
 
 bool PeriodicTracer::escapes(Vec3 origin, Vec3 dir) const {
   const TraceEnd end = visibility(origin, dir).end;
-  return end == TraceEnd::kExitFront || end == TraceEnd::kExitBack;
+  return end == TraceEnd::kExitFront || end == TraceEnd::kExitBack || end == TraceEnd::kExitSide;
 }
 
 }  // namespace loom

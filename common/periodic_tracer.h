@@ -11,6 +11,7 @@
 #pragma once
 
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <span>
 
@@ -25,6 +26,7 @@ enum class TraceEnd : uint8_t {
   kExitFront,  // left the slab upward (through z_max)
   kExitBack,   // left the slab downward (through z_min)
   kLost,       // ran along the slab for more cells than kMaxCellCrossings (grazing); counted as absorbed
+  kExitSide,   // reached the caller's max_distance touching nothing: left a finite textured region through its side
 };
 
 struct PeriodicHit {
@@ -46,8 +48,11 @@ class PeriodicTracer {
                                       float z_max);
 
   // Traces from `origin` (tile space, any x and y: they are wrapped) along the
-  // unit direction `dir`. The caller offsets origins off surfaces.
-  PeriodicHit trace(Vec3 origin, Vec3 dir) const;
+  // unit direction `dir`. The caller offsets origins off surfaces. A ray that
+  // travels `max_distance` (tile units) touching nothing ends there, kExitSide:
+  // the tiling of a finite quad ends at its edges.
+  static constexpr float kUnbounded = std::numeric_limits<float>::infinity();
+  PeriodicHit trace(Vec3 origin, Vec3 dir, float max_distance = kUnbounded) const;
   // Visibility only (Embree occlusion queries, cheaper than trace): kExitFront
   // or kExitBack when the ray leaves the slab touching nothing, kHit when it
   // hits something (no triangle or point is reported), kLost as for trace.
@@ -55,7 +60,7 @@ class PeriodicTracer {
     TraceEnd end = TraceEnd::kLost;
     uint32_t queries = 0;  // one per cell crossed
   };
-  Visibility visibility(Vec3 origin, Vec3 dir) const;
+  Visibility visibility(Vec3 origin, Vec3 dir, float max_distance = kUnbounded) const;
   // True when the ray leaves the slab (either way) without hitting anything.
   bool escapes(Vec3 origin, Vec3 dir) const;
 

@@ -24,6 +24,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <limits>
 
 #include "common/math.h"
 #include "renderer/quad_map.h"
@@ -106,6 +107,27 @@ class TileMap {
       uv = invert_bilinear(quad_, on_plane, {(float(i) + 0.5f) / m_, (float(j) + 0.5f) / n_});
     }
     return {uv.x * m_ - float(i), uv.y * n_ - float(j), z};
+  }
+  // The same without clamping to the quad where the map is affine (a
+  // parallelogram): a point beyond the quad's edge maps beyond its tiles, so a
+  // segment leaving the quad stays straight in texture space.
+  Vec3 tile_from_world_unclamped(int i, int j, Vec3 p) const {
+    if (!affine_) return tile_from_world(i, j, p);
+    const float z = dot(p - quad_[0], normal_) / tile_size_;
+    const Vec3 d = p - normal_ * dot(p - quad_[0], normal_) - quad_[0];
+    return {dot(inv_u_, d) * m_ - float(i), dot(inv_v_, d) * n_ - float(j), z};
+  }
+  // How far (texture units) the line from texture point t of tile (i, j) runs
+  // along the unit texture-space direction d before it leaves the quad's tiles
+  // through a side: the explicit form's micro-geometry ends at the quad's edges.
+  float distance_to_edge(int i, int j, Vec3 t, Vec3 d) const {
+    float best = std::numeric_limits<float>::infinity();
+    const float x = float(i) + t.x, y = float(j) + t.y;
+    if (d.x > 0) best = std::min(best, (m_ - x) / d.x);
+    if (d.x < 0) best = std::min(best, -x / d.x);
+    if (d.y > 0) best = std::min(best, (n_ - y) / d.y);
+    if (d.y < 0) best = std::min(best, -y / d.y);
+    return std::max(best, 0.0f);
   }
   // A texture-space normal at (x, y) of tile (i, j) in the world (unit): normals
   // map by the cofactor matrix of the map's derivative there.

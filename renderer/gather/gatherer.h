@@ -18,6 +18,7 @@
 #include "common/periodic_tracer.h"
 #include "common/rng.h"
 #include "formats/pack.h"
+#include "renderer/gather/element_sampling.h"
 #include "renderer/gather/gather.h"
 #include "renderer/radiosity/form_factor.h"
 #include "renderer/radiosity/patch_scene.h"
@@ -147,22 +148,19 @@ class Gatherer {
   // Fraction of light from `to` reaching `from` (RadiositySolution::transmission),
   // passing through patches `skip_a` and `skip_b` (the ends' own).
   float transmission(Vec3 from, Vec3 to, uint32_t skip_a, uint32_t skip_b, uint64_t& rays) const;
-  // A uniform point on node `e`.
-  Vec3 point_on(const RadiosityNode& e, Rng& rng) const {
-    const float v = rng.uniform();  // second coordinate first, as in every build (see rng.h)
-    const float u = rng.uniform();
-    const Vec2 uv = uniform_uv(e, u, v);
-    return bilerp(nodes_[e.root].corners, uv.x, uv.y);
-  }
   // A uniform point of the part of node `e` strictly in front of the plane
-  // through x with normal n (the part a form factor clipped to that plane
-  // sees), by rejection; false when a few tries find none (a sliver).
+  // through x with normal n (element_sampling.h).
   bool point_in_front(const RadiosityNode& e, Vec3 x, Vec3 n, Rng& rng, Vec3& y) const {
-    for (int attempt = 0; attempt < 16; ++attempt) {
-      y = point_on(e, rng);
-      if (dot(y - x, n) > 0) return true;
-    }
-    return false;
+    return render::point_in_front(e, nodes_[e.root].corners, x, n, rng, y);
+  }
+  // Element `em` as x (unit normal n) sees it, cut for sampling, and a point of
+  // it drawn by form factor (element_sampling.h).
+  void element_cells(const RadiosityNode& em, Vec3 x, Vec3 n, ElementCells& out) const {
+    render::element_cells(em, nodes_[em.root].corners, node_centroid(nodes_, em), x, n, out);
+  }
+  bool point_by_form_factor(const RadiosityNode& em, const ElementCells& cells, Vec3 x, Vec3 n, Rng& rng,
+                            Vec3& y) const {
+    return render::point_by_form_factor(em, nodes_[em.root].corners, cells, x, n, rng, y);
   }
   // Bilinear interpolation of a leaf's corner hemispheres at (u, v) of its root.
   void interpolate(const RadiosityNode& leaf, const LeafGather& g, Vec2 uv, Rgb* out) const;
@@ -218,13 +216,16 @@ void Gatherer::add_gathering(const RadiosityNode& node, const HemisphereBins* hb
     if (!(l.max_component() > 0)) continue;
     for (int side = 0; side < 2; ++side) {
       // The unoccluded part exactly (the form factor to the element, bounded
-      // however near it is), its visibility by rays to random points of it.
+      // however near it is), its visibility by rays to points of it drawn by
+      // their share of that form factor.
       const Vec3 normal = side == 0 ? n : -n;
-      const float ff = point_polygon_form_factor(x, normal, em.corners);
+      ElementCells cells;
+      element_cells(em, x, normal, cells);
+      const float ff = cells.total;
       if (!(ff > 0)) continue;
       for (int r = 0; r < rays; ++r) {
         Vec3 y;
-        if (!point_in_front(em, x, normal, rng, y)) continue;
+        if (!point_by_form_factor(em, cells, x, normal, rng, y)) continue;
         const Vec3 wd = normalize(y - x);
         const float v = visible(normal, wd, y, em.root);
         if (!(v > 0)) continue;

@@ -45,7 +45,9 @@ void Gatherer::element_irradiance(const RadiosityNode& n, uint32_t j, Vec3 p, co
   e = {Rgb(0.0f), Rgb(0.0f)};
   for (int side = 0; side < 2; ++side) {
     const Vec3 normal = side == 0 ? n.normal : -n.normal;
-    const float ff = point_polygon_form_factor(p, normal, em.corners);
+    ElementCells cells;
+    element_cells(em, p, normal, cells);
+    const float ff = cells.total;
     if (!(ff > 0)) continue;
     const Vec3 away = p - centre;
     const Rgb l = sol_.radiance_toward(j, dot(away, em.normal) >= 0 ? 0 : 1, normalize(away));
@@ -54,8 +56,9 @@ void Gatherer::element_irradiance(const RadiosityNode& n, uint32_t j, Vec3 p, co
     float v = 0;
     for (int r = 0; r < rays; ++r) {
       Vec3 y;
-      v += point_in_front(em, p, normal, rng, y) ? transmission(origin[side], y, n.root, em.root, counters.vertex)
-                                                 : 1.0f;
+      v += point_by_form_factor(em, cells, p, normal, rng, y)
+               ? transmission(origin[side], y, n.root, em.root, counters.vertex)
+               : 1.0f;
     }
     // An element with children is read through them, each its own radiance
     // times its own form factor: its mean radiance would miss that the part

@@ -46,15 +46,17 @@ VirtualHit trace_virtual(const TileMap& map, int i, int j, const PeriodicTracer&
   out.through = true;
   if (!(t_exit > t_entry)) return out;
   const Vec3 a = map.tile_from_world(i, j, ray.origin + ray.dir * t_entry);
-  const Vec3 b = map.tile_from_world(i, j, ray.origin + ray.dir * t_exit);
+  const Vec3 b = map.tile_from_world_unclamped(i, j, ray.origin + ray.dir * t_exit);
   const Vec3 segment = b - a;
   const float length_tile = length(segment);
   if (!(length_tile > 0)) return out;
   const Vec3 d = segment / length_tile;
-  const PeriodicHit h = micro.trace(a, d);
+  // The tiling ends at the quad's edges: a ray that runs past one before
+  // touching anything leaves through the side and goes on in the scene.
+  const PeriodicHit h = micro.trace(a, d, map.distance_to_edge(i, j, a, d));
   out.queries = h.queries;
   out.end = h.end;
-  out.through = h.end == far_face;
+  out.through = h.end == far_face || h.end == TraceEnd::kExitSide;
   out.t = t_entry + (t_exit - t_entry) * std::min(h.distance / length_tile, 1.0f);
   if (h.end != TraceEnd::kHit) return out;
   out.triangle = h.triangle;
@@ -112,15 +114,16 @@ Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float spread, int de
     // gets there through the periodic micro-geometry (one occlusion ray from
     // the hit, off the side of the micro-surface wd lies on).
     auto micro_visible = [&](Vec3 wd) {
-      const Vec3 ahead = map->tile_from_world(tile_i, tile_j, x + wd * map->tile_size());
-      Vec3 d = ahead - map->tile_from_world(tile_i, tile_j, x);
+      const Vec3 ahead = map->tile_from_world_unclamped(tile_i, tile_j, x + wd * map->tile_size());
+      Vec3 d = ahead - map->tile_from_world_unclamped(tile_i, tile_j, x);
       const float len = length(d);
       if (!(len > 0)) return true;
       d = d / len;
       const float side = dot(h.tile_normal, d) >= 0 ? 1.0f : -1.0f;
-      const PeriodicTracer::Visibility vis = micro.visibility(unwrapped + h.tile_normal * (side * micro.epsilon()), d);
+      const Vec3 from = unwrapped + h.tile_normal * (side * micro.epsilon());
+      const PeriodicTracer::Visibility vis = micro.visibility(from, d, map->distance_to_edge(tile_i, tile_j, from, d));
       scratch.counters.self_shadow += vis.queries;
-      return vis.end == TraceEnd::kExitFront || vis.end == TraceEnd::kExitBack;
+      return vis.end != TraceEnd::kHit && vis.end != TraceEnd::kLost;
     };
     const Rgb rho = tx.reflectance[tri] * kInvPi, tau = tx.transmittance[tri] * kInvPi;
     const bool fi = options_.interreflection && front_seen && tx.interreflection.patch_count() > tri;
@@ -163,10 +166,14 @@ Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float spread, int de
       const Vec3 away = x - centre;
       const Rgb l = sol_.radiance_toward(j, dot(away, em.normal) >= 0 ? 0 : 1, normalize(away));
       if (!(l.max_component() > 0)) continue;
-      const float toward = point_polygon_form_factor(x, normalize(centre - x), em.corners);
+      const Vec3 facing_it = normalize(centre - x);
+      ElementCells cells;
+      element_cells(em, x, facing_it, cells);
+      const float toward = cells.total;
       if (!(toward > 0)) continue;
       for (int r = 0; r < list_rays; ++r) {
-        const Vec3 y = point_on(em, fi_rng);
+        Vec3 y;
+        if (!point_by_form_factor(em, cells, x, facing_it, fi_rng, y)) continue;
         const Vec3 wd = normalize(y - x);
         const float seen = scene_transmission(wd, y, em.root);
         if (!(seen > 0)) continue;

@@ -15,14 +15,15 @@ namespace loom::render {
 
 struct VirtualHit {
   // kHit, kExitFront or kExitBack (the ray crossed the slab through a hole),
-  // or kLost (a grazing ray absorbed, or a ray parallel to the slab).
+  // kExitSide (it left the quad's tiles through an edge), or kLost (a grazing
+  // ray absorbed, or a ray parallel to the slab).
   TraceEnd end = TraceEnd::kLost;
   uint32_t triangle = kInvalidId;  // the sample's triangle (kHit)
   Vec3 tile_point;                 // texture space of the ray's tile, x and y not wrapped (kHit)
   Vec3 point;                      // world (kHit)
   Vec3 normal;                     // world, unit, the triangle's geometric orientation (kHit)
   Vec3 tile_normal;                // the same in texture space (kHit)
-  bool through = false;            // left the slab on its far face (through a hole)
+  bool through = false;            // left the slab on its far face (through a hole) or through the quad's edge
   float t = 0;                     // ray parameter of the hit, or of where the ray left the slab
   uint32_t queries = 0;            // Embree queries made
 };

@@ -211,5 +211,97 @@ TEST(TileMap, VirtualRayTracingSeesFacesOnTheSlabTop) {
   EXPECT_GE(double(agree), 0.99 * double(hits));
 }
 
+// Proves the tiling ends where the quad does: the explicit form holds the
+// quad's tiles and nothing past its edges, so a grazing ray that enters the
+// slab near an edge and runs out past it touching nothing must leave through
+// the side (and go on in the scene), as the explicit form says, not hit the
+// tiles the periodic tracer would find beyond. Before, virtual ray tracing
+// (and its occlusion rays) ran on through the infinite tiling: near a wire
+// grid's corner with a wicker wall, the wicker's occlusion rays toward a
+// panel beside it met wicker that is not there.
+TEST(TileMap, VirtualRayTracingEndsAtTheQuadsEdge) {
+  std::vector<Vec3> positions;
+  std::vector<uint32_t> indices;
+  heightfield(positions, indices);
+  auto tracer = PeriodicTracer::build(positions, indices, 0.0f, 0.3f);
+  ASSERT_TRUE(tracer) << tracer.message();
+  const TileMap map({Vec3(0, 0, 1), Vec3(3, 0, 1), Vec3(3, 2, 1), Vec3(0, 2, 1)}, kM, kN);
+  auto device = RayDevice::create();
+  ASSERT_TRUE(device) << device.message();
+  RayScene explicit_form(*device);
+  place_explicit(map, positions, indices, explicit_form);
+  Rng rng(7);
+  int rays = 0, agree = 0, sides = 0, hits = 0;
+  for (int k = 0; k < 2000; ++k) {
+    // From just above the slab over the last column, outward (+x) and down at 3-25 degrees.
+    const int j = int(rng.uniform_below(kN));
+    const Vec3 start = map.world_from_tile(kM - 1, j, Vec3(rng.uniform(), 0.1f + 0.8f * rng.uniform(), 0.31f));
+    const float down = (3.0f + 22.0f * rng.uniform()) * kPi / 180.0f;
+    Ray ray;
+    ray.origin = start;
+    ray.dir = normalize(Vec3(std::cos(down), 0.2f * (rng.uniform() - 0.5f), -std::sin(down)));
+    const VirtualHit h = trace_virtual(map, kM - 1, j, *tracer, ray);
+    const Hit reference = explicit_form.intersect(ray);
+    ++rays;
+    if (h.end == TraceEnd::kExitSide) ++sides;
+    const bool virtual_hit = h.end == TraceEnd::kHit;
+    if (reference.valid()) ++hits;
+    if (virtual_hit != reference.valid()) continue;
+    if (virtual_hit && length(h.point - (ray.origin + ray.dir * reference.t)) > 0.01f * map.tile_size()) continue;
+    ++agree;
+  }
+  std::printf("grazing rays at the quad's edge: %d, %d agree with the explicit form, %d hit it, %d left through the "
+              "side\n",
+              rays, agree, hits, sides);
+  EXPECT_GT(sides, rays / 10);
+  EXPECT_GT(hits, rays / 10);
+  EXPECT_GE(double(agree), 0.99 * double(rays));
+}
+
+// Proves a ray bounded by max_distance stops there: the hit it would make
+// beyond is not reported (kExitSide at max_distance), one within is, the same
+// as unbounded; visibility agrees.
+TEST(PeriodicTracer, MaxDistanceEndsTheRayThroughTheSide) {
+  std::vector<Vec3> positions;
+  std::vector<uint32_t> indices;
+  heightfield(positions, indices);
+  auto tracer = PeriodicTracer::build(positions, indices, 0.0f, 0.3f);
+  ASSERT_TRUE(tracer) << tracer.message();
+  const Vec3 origin(0.5f, 0.5f, 0.29f), dir = normalize(Vec3(1, 0.3f, -0.08f));
+  const PeriodicHit far = tracer->trace(origin, dir);
+  ASSERT_EQ(far.end, TraceEnd::kHit);
+  ASSERT_GT(far.distance, 0.5f);  // several cells along
+  const PeriodicHit cut = tracer->trace(origin, dir, 0.5f * far.distance);
+  EXPECT_EQ(cut.end, TraceEnd::kExitSide);
+  EXPECT_FLOAT_EQ(cut.distance, 0.5f * far.distance);
+  const PeriodicHit beyond = tracer->trace(origin, dir, 2.0f * far.distance);
+  EXPECT_EQ(beyond.end, TraceEnd::kHit);
+  EXPECT_FLOAT_EQ(beyond.distance, far.distance);
+  EXPECT_EQ(beyond.triangle, far.triangle);
+  EXPECT_EQ(tracer->visibility(origin, dir, 0.5f * far.distance).end, TraceEnd::kExitSide);
+  EXPECT_EQ(tracer->visibility(origin, dir, 2.0f * far.distance).end, TraceEnd::kHit);
+  // A bound past where the ray leaves the slab's face changes nothing.
+  const Vec3 up = normalize(Vec3(0.2f, 0.1f, 1));
+  EXPECT_EQ(tracer->trace(Vec3(0.5f, 0.5f, 0.29f), up, 10.0f).end, TraceEnd::kExitFront);
+}
+
+// Proves the edge distance on a rectangle of 3 x 2 tiles, and that the
+// unclamped map keeps points beyond the quad beyond its tiles.
+TEST(TileMap, DistanceToTheEdgeAndTheUnclampedMap) {
+  const TileMap map({Vec3(0, 0, 1), Vec3(3, 0, 1), Vec3(3, 2, 1), Vec3(0, 2, 1)}, kM, kN);
+  EXPECT_FLOAT_EQ(map.distance_to_edge(1, 0, Vec3(0.5f, 0.5f, 0), Vec3(1, 0, 0)), 1.5f);
+  EXPECT_FLOAT_EQ(map.distance_to_edge(1, 0, Vec3(0.5f, 0.5f, 0), Vec3(-1, 0, 0)), 1.5f);
+  EXPECT_FLOAT_EQ(map.distance_to_edge(1, 0, Vec3(0.5f, 0.5f, 0), Vec3(0, -1, 0)), 0.5f);
+  EXPECT_NEAR(map.distance_to_edge(1, 1, Vec3(0.5f, 0.5f, 0), normalize(Vec3(1, 1, 0))), std::sqrt(2.0f) * 0.5f, 1e-6f);
+  EXPECT_TRUE(std::isinf(map.distance_to_edge(1, 1, Vec3(0.5f, 0.5f, 0), Vec3(0, 0, 1))));
+  const Vec3 beyond = map.tile_from_world_unclamped(2, 0, Vec3(3.5f, -0.25f, 1.2f));
+  EXPECT_NEAR(beyond.x, 1.5f, 1e-5f);
+  EXPECT_NEAR(beyond.y, -0.25f, 1e-5f);
+  EXPECT_NEAR(beyond.z, 0.2f, 1e-5f);
+  const Vec3 clamped = map.tile_from_world(2, 0, Vec3(3.5f, -0.25f, 1.2f));
+  EXPECT_NEAR(clamped.x, 1.0f, 1e-5f);
+  EXPECT_NEAR(clamped.y, 0.0f, 1e-5f);
+}
+
 }  // namespace
 }  // namespace loom::render
