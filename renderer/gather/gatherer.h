@@ -153,10 +153,10 @@ class Gatherer {
   bool point_in_front(const RadiosityNode& e, Vec3 x, Vec3 n, Rng& rng, Vec3& y) const {
     return render::point_in_front(e, nodes_[e.root].corners, x, n, rng, y);
   }
-  // Element `em` as x (unit normal n) sees it, cut for sampling, and a point of
-  // it drawn by form factor (element_sampling.h).
-  void element_cells(const RadiosityNode& em, Vec3 x, Vec3 n, ElementCells& out) const {
-    render::element_cells(em, nodes_[em.root].corners, node_centroid(nodes_, em), x, n, out);
+  // Element `em` (centroid `centre`) as x (unit normal n) sees it, cut for
+  // sampling, and a point of it drawn by form factor (element_sampling.h).
+  void element_cells(const RadiosityNode& em, Vec3 centre, Vec3 x, Vec3 n, ElementCells& out) const {
+    render::element_cells(em, nodes_[em.root].corners, centre, x, n, out);
   }
   bool point_by_form_factor(const RadiosityNode& em, const ElementCells& cells, Vec3 x, Vec3 n, Rng& rng,
                             Vec3& y) const {
@@ -220,7 +220,7 @@ void Gatherer::add_gathering(const RadiosityNode& node, const HemisphereBins* hb
       // their share of that form factor.
       const Vec3 normal = side == 0 ? n : -n;
       ElementCells cells;
-      element_cells(em, x, normal, cells);
+      element_cells(em, centre, x, normal, cells);
       const float ff = cells.total;
       if (!(ff > 0)) continue;
       for (int r = 0; r < rays; ++r) {

@@ -46,7 +46,7 @@ void Gatherer::element_irradiance(const RadiosityNode& n, uint32_t j, Vec3 p, co
   for (int side = 0; side < 2; ++side) {
     const Vec3 normal = side == 0 ? n.normal : -n.normal;
     ElementCells cells;
-    element_cells(em, p, normal, cells);
+    element_cells(em, centre, p, normal, cells);
     const float ff = cells.total;
     if (!(ff > 0)) continue;
     const Vec3 away = p - centre;

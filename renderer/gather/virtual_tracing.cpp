@@ -168,7 +168,7 @@ Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float spread, int de
       if (!(l.max_component() > 0)) continue;
       const Vec3 facing_it = normalize(centre - x);
       ElementCells cells;
-      element_cells(em, x, facing_it, cells);
+      element_cells(em, centre, x, facing_it, cells);
       const float toward = cells.total;
       if (!(toward > 0)) continue;
       for (int r = 0; r < list_rays; ++r) {

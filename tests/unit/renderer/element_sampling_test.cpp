@@ -28,7 +28,8 @@ RadiosityNode standing_square() {
 // fraction of the square's light that arrives is the lower half's form factor
 // over the whole's (exact, Lambert's formula), 0.962; the mean
 // visibility of points drawn by form factor must be that within four standard
-// errors, where uniform points by area give 1/2.
+// errors plus 0.005 (the cells' weights by the disk formula beyond twice their
+// width: measured +0.0026), where uniform points by area give 1/2.
 TEST(ElementSampling, VisibilityIsWeightedByFormFactor) {
   const RadiosityNode em = standing_square();
   const Vec3 x(0.05f, 0, 0.5f), n(0, 1, 0);
@@ -39,7 +40,7 @@ TEST(ElementSampling, VisibilityIsWeightedByFormFactor) {
   ElementCells cells;
   element_cells(em, em.corners, Vec3(0, 0.5f, 0.5f), x, n, cells);
   EXPECT_EQ(cells.count, 16);  // 1 wide, 0.5 away: 4 x 4 cells
-  EXPECT_NEAR(double(cells.total), f_all, 1e-4 * f_all);
+  EXPECT_EQ(double(cells.total), f_all);
   Rng rng(11);
   constexpr int kDraws = 200000;
   int visible = 0, uniform_visible = 0;
@@ -55,22 +56,25 @@ TEST(ElementSampling, VisibilityIsWeightedByFormFactor) {
   std::printf("visible lower half: by form factor %.4f, by area %.4f, exact %.4f (sigma %.4f)\n", mean,
               double(uniform_visible) / kDraws, exact, sigma);
   EXPECT_GT(exact, 0.8);
-  EXPECT_NEAR(mean, exact, 4 * sigma);
+  EXPECT_NEAR(mean, exact, 0.005 + 4 * sigma);
   EXPECT_NEAR(double(uniform_visible) / kDraws, 0.5, 4 * 0.5 / std::sqrt(double(kDraws)));
 }
 
-// Proves a far element stays one cell (its own form factor, uniform points)
-// and the cells' form factors sum to the element's however it is cut.
+// Proves a far element stays one cell (its own form factor, uniform points),
+// the total is the element's exact form factor however it is cut, and the
+// cells' weights sum to it within the disk formula's few percent.
 TEST(ElementSampling, CellsByDistanceSumToTheElementsFormFactor) {
   const RadiosityNode em = standing_square();
   const Vec3 centre(0, 0.5f, 0.5f), n = normalize(Vec3(-1, 0.2f, 0.1f));
   for (const float d : {0.1f, 0.4f, 0.9f, 1.5f, 3.0f}) {
     const Vec3 x(d, 0.5f, 0.5f);
     ElementCells cells;
-    element_cells(em, em.corners, centre, x, -n, cells);
-    const double whole = point_polygon_form_factor(x, -n, em.corners);
-    EXPECT_NEAR(double(cells.total), whole, 2e-4 * whole + 1e-7) << "distance " << d;
-    EXPECT_EQ(cells.count, d >= 2.0f ? 1 : (d >= 1.0f ? 4 : (d >= 0.5f ? 16 : 64))) << "distance " << d;
+    element_cells(em, em.corners, centre, x, n, cells);
+    const double whole = point_polygon_form_factor(x, n, em.corners);
+    ASSERT_GT(whole, 0.0);
+    EXPECT_EQ(double(cells.total), whole) << "distance " << d;
+    EXPECT_NEAR(double(cells.weights), whole, 0.05 * whole) << "distance " << d;
+    EXPECT_EQ(cells.count, d >= 2.0f ? 1 : (d >= 1.0f ? 4 : 16)) << "distance " << d;
   }
 }
 
