@@ -26,8 +26,14 @@ struct Mesh {
   std::vector<uint32_t> indices;         // 3 per triangle
   std::vector<uint32_t> face_materials;  // 1 per triangle, index into materials
   std::vector<MeshMaterial> materials;   // at least one when there are faces
+  // Texture coordinates per triangle corner (3 per triangle, in the order of
+  // `indices`) when the file gives every corner one (OBJ vt, PLY u v or s t);
+  // empty otherwise, with the first triangle that lacks them here.
+  std::vector<Vec2> corner_uvs;
+  size_t first_triangle_without_uvs = 0;
 
   size_t triangle_count() const { return indices.size() / 3; }
+  bool has_uvs() const { return !indices.empty() && corner_uvs.size() == indices.size(); }
 };
 
 }  // namespace loom

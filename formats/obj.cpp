@@ -369,6 +369,9 @@ Result<Mesh> load_obj_unguarded(const fs::path& path) {
 
   mesh.indices.reserve(3 * scan.triangle_count);
   mesh.face_materials.reserve(scan.triangle_count);
+  const size_t uv_count = attrib.texcoords.size() / 2;
+  bool all_uvs = uv_count > 0;
+  if (all_uvs) mesh.corner_uvs.reserve(3 * scan.triangle_count);
   for (const tinyobj::shape_t& shape : shapes) {
     const tinyobj::mesh_t& m = shape.mesh;
     if (m.material_ids.size() != m.num_face_vertices.size())
@@ -401,9 +404,25 @@ Result<Mesh> load_obj_unguarded(const fs::path& path) {
       const auto corner = [&](size_t k) {
         return static_cast<uint32_t>(m.indices[offset + k].vertex_index);
       };
+      // Texture coordinates: kept only if every corner of every face has one.
+      bool face_uvs = all_uvs;
+      for (size_t k = offset; face_uvs && k < offset + corners; ++k) {
+        const int t = m.indices[k].texcoord_index;
+        face_uvs = t >= 0 && static_cast<size_t>(t) < uv_count;
+      }
+      if (all_uvs && !face_uvs) {
+        all_uvs = false;
+        mesh.first_triangle_without_uvs = mesh.triangle_count();
+        mesh.corner_uvs.clear();
+      }
+      const auto uv = [&](size_t k) {
+        const auto t = static_cast<size_t>(m.indices[offset + k].texcoord_index);
+        return Vec2{attrib.texcoords[2 * t], attrib.texcoords[2 * t + 1]};
+      };
       for (size_t k = 1; k + 1 < corners; ++k) {
         mesh.indices.insert(mesh.indices.end(), {corner(0), corner(k), corner(k + 1)});
         mesh.face_materials.push_back(material);
+        if (all_uvs) mesh.corner_uvs.insert(mesh.corner_uvs.end(), {uv(0), uv(k), uv(k + 1)});
       }
       offset += corners;
     }

@@ -320,6 +320,17 @@ Result<Mesh> load_ply_unguarded(const fs::path& path) {
   if (!corners) corners = find_property(*face, "vertex_index");
   if (!corners || !corners->is_list || !ply_is_integer(corners->type))
     return error("{}: bad header: element face needs an integer list property vertex_indices", file);
+  // Texture coordinates per vertex: u v, s t or texture_u texture_v (scalars).
+  const PlyProperty* uv[2] = {nullptr, nullptr};
+  for (const auto& [a, b] : {std::pair{"u", "v"}, std::pair{"s", "t"}, std::pair{"texture_u", "texture_v"}}) {
+    const PlyProperty* pu = find_property(*vertex, a);
+    const PlyProperty* pv = find_property(*vertex, b);
+    if (pu && pv && !pu->is_list && !pv->is_list) {
+      uv[0] = pu;
+      uv[1] = pv;
+      break;
+    }
+  }
   const PlyProperty* material = find_property(*face, "material");
   if (material && material->is_list)
     return error("{}: bad header: face property material must be a single integer, not a list", file);
@@ -350,6 +361,8 @@ Result<Mesh> load_ply_unguarded(const fs::path& path) {
   mesh.indices.reserve(3 * face->count);
   mesh.face_materials.reserve(face->count);
   uint32_t max_material = 0;
+  std::vector<Vec2> vertex_uvs;
+  if (uv[0]) vertex_uvs.reserve(vertex->count);
   std::vector<uint32_t> polygon;
   polygon.reserve(kMaxPolygonVertices);
   PlyValues values(path, *bytes, header.data_offset, header.format);
@@ -357,7 +370,7 @@ Result<Mesh> load_ply_unguarded(const fs::path& path) {
   for (const PlyElement& e : header.elements) {
     if (e.properties.empty()) continue;
     for (uint64_t i = 0; i < e.count; ++i) {
-      double xyz_value[3] = {0, 0, 0};
+      double xyz_value[3] = {0, 0, 0}, uv_value[2] = {0, 0};
       uint32_t face_material = 0;
       polygon.clear();
       for (const PlyProperty& p : e.properties) {
@@ -389,6 +402,8 @@ Result<Mesh> load_ply_unguarded(const fs::path& path) {
         if (&e == vertex) {
           for (int c = 0; c < 3; ++c)
             if (&p == xyz[c]) xyz_value[c] = value;
+          for (int c = 0; c < 2; ++c)
+            if (&p == uv[c]) uv_value[c] = value;
         } else if (&e == face && &p == material) {
           if (!is_integral(value) || value < 0 || value >= static_cast<double>(kMaxPlyMaterials))
             return error("{}: face {} has material {}; materials are integers from 0 to {}", file, i,
@@ -406,6 +421,8 @@ Result<Mesh> load_ply_unguarded(const fs::path& path) {
           return error("{}: vertex {} has a coordinate beyond the limit of +-{:g} ({}, {}, {})", file, i,
                        kMaxMeshCoordinate, xyz_value[0], xyz_value[1], xyz_value[2]);
         mesh.positions.push_back(position);
+        // Checked where a texture uses them (a non-finite one stays NaN here).
+        if (uv[0]) vertex_uvs.push_back(Vec2{float(uv_value[0]), float(uv_value[1])});
       } else if (&e == face) {
         if (mesh.triangle_count() + polygon.size() - 2 > kMaxMeshTriangles)
           return error("{}: face {}: more than {} triangles; Loom refuses meshes this large", file,
@@ -419,6 +436,10 @@ Result<Mesh> load_ply_unguarded(const fs::path& path) {
     }
   }
 
+  if (uv[0] && vertex_uvs.size() == mesh.positions.size()) {
+    mesh.corner_uvs.reserve(mesh.indices.size());
+    for (uint32_t index : mesh.indices) mesh.corner_uvs.push_back(vertex_uvs[index]);
+  }
   if (material) {
     mesh.materials.resize(size_t(max_material) + 1);
     for (size_t m = 0; m < mesh.materials.size(); ++m) mesh.materials[m].name = fmt::format("material_{}", m);

@@ -271,9 +271,9 @@ class Parser {
     return Status::ok();
   }
 
-  Status mesh(const json& j, const std::string& at, SceneObject& obj,
-              const std::map<std::string, int>& mats) const {
-    LOOM_RETURN_IF_ERROR(expect_keys(j, at, {"type", "file", "material"}));
+  Status mesh(const json& j, const std::string& at, SceneObject& obj, const std::map<std::string, int>& mats,
+              const std::map<std::string, int>& texs) const {
+    LOOM_RETURN_IF_ERROR(expect_keys(j, at, {"type", "file", "material", "texture", "repeat"}));
     if (!j.contains("file")) return fail(at, "missing \"file\"; expected the path of an .obj or .ply mesh");
     auto file = existing_file(j["file"], at + "/file");
     if (!file) return file.status();
@@ -281,10 +281,32 @@ class Parser {
     if (ext != ".obj" && ext != ".OBJ" && ext != ".ply" && ext != ".PLY")
       return fail(at + "/file", fmt::format("unsupported mesh format \"{}\"; expected .obj or .ply", ext));
     obj.file = *file;
+    if (j.contains("material") && j.contains("texture"))
+      return fail(at, "expected at most one of \"material\" or \"texture\"");
     if (j.contains("material")) {
       auto m = lookup(j["material"], at + "/material", mats, "material");
       if (!m) return m.status();
       obj.material = *m;
+    }
+    if (j.contains("repeat") && !j.contains("texture"))
+      return fail(at + "/repeat", "\"repeat\" applies to textured meshes only");
+    if (j.contains("texture")) {
+      auto t = lookup(j["texture"], at + "/texture", texs, "texture");
+      if (!t) return t.status();
+      obj.texture = *t;
+      // The texture coordinates times the repeat are texture space; checked
+      // against the mesh where it is loaded (renderer/textured_mesh.h).
+      if (j.contains("repeat")) {
+        const json& r = j["repeat"];
+        if (!r.is_array() || r.size() != 2)
+          return fail(at + "/repeat", "expected [m, n], two positive integers");
+        auto m = integer(r[0], at + "/repeat/0", 1, kMaxRepeat);
+        if (!m) return m.status();
+        auto nn = integer(r[1], at + "/repeat/1", 1, kMaxRepeat);
+        if (!nn) return nn.status();
+        obj.repeat_m = *m;
+        obj.repeat_n = *nn;
+      }
     }
     return Status::ok();
   }
@@ -331,7 +353,7 @@ class Parser {
         LOOM_RETURN_IF_ERROR(quad(o, at, obj, mats, texs));
       } else if (type == "mesh") {
         obj.type = ObjectType::kMesh;
-        LOOM_RETURN_IF_ERROR(mesh(o, at, obj, mats));
+        LOOM_RETURN_IF_ERROR(mesh(o, at, obj, mats, texs));
       } else {
         return fail(at + "/type", fmt::format("unknown object type \"{}\"; expected \"quad\" or \"mesh\"", type));
       }

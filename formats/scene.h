@@ -69,8 +69,8 @@ struct SceneObject {
   std::string location;              // JSON pointer of the object, for messages
   std::array<Vec3, 4> vertices{};    // quad only
   int material = -1;                 // index into Scene::materials, or -1
-  int texture = -1;                  // index into Scene::textures, or -1 (quad only)
-  int repeat_m = 1, repeat_n = 1;    // textured quad tiles along v0->v1 and v0->v3
+  int texture = -1;                  // index into Scene::textures, or -1
+  int repeat_m = 1, repeat_n = 1;    // textured quad: tiles along v0->v1 and v0->v3; textured mesh: the UVs' scale
   std::filesystem::path file;        // mesh only; resolved against the scene's folder
 };
 

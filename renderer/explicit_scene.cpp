@@ -10,6 +10,7 @@
 #include "formats/micro_geometry.h"
 #include "formats/pack.h"
 #include "formats/pack_cache.h"
+#include "renderer/textured_mesh.h"
 #include "renderer/tile_map.h"
 
 namespace loom::render {
@@ -69,8 +70,37 @@ Result<Mesh> build_explicit_mesh(const Scene& scene, size_t max_triangles, const
   // many textures name it and however often they are used.
   PackCache packs;
   std::map<const PackReader*, MicroGeometry> micro;
+  // A texture's micro-geometry, read once per pack file.
+  const auto micro_of = [&](const SceneObject& obj) -> Result<const MicroGeometry*> {
+    const SceneTexture& texture = scene.textures[size_t(obj.texture)];
+    auto pack = packs.open(texture.pack);
+    if (!pack) return error("{}: {}: {}", source, obj.location, pack.message());
+    auto it = micro.find(pack->get());
+    if (it == micro.end()) {
+      auto g = load_texture_micro_geometry(texture, **pack, out);
+      if (!g) return error("{}: {}: {}", source, obj.location, g.message());
+      it = micro.emplace(pack->get(), std::move(g).value()).first;
+    }
+    return &it->second;
+  };
   for (const SceneObject& obj : scene.objects) {
-    if (obj.type == ObjectType::kMesh) {
+    if (obj.type == ObjectType::kMesh && obj.texture >= 0) {
+      auto mesh = load_mesh(obj.file);
+      if (!mesh) return error("{}: {}: {}", source, obj.location, mesh.message());
+      auto mapped = map_textured_mesh(*mesh, obj.repeat_m, obj.repeat_n, obj.file.string());
+      if (!mapped) return error("{}: {}: {}", source, obj.location, mapped.message());
+      auto g = micro_of(obj);
+      if (!g) return g.status();
+      size_t most = 0;
+      for (const TexturedTriangle& t : *mapped) most += tiles_overlapped(t) * ((*g)->triangles.size() / 3);
+      if (out.triangle_count() + most > max_triangles)
+        return error("{}: {}: the explicit form could have up to {} triangles here, more than {}{}", source,
+                     obj.location, out.triangle_count() + most, max_triangles, why);
+      for (const TexturedTriangle& t : *mapped) {
+        if (interrupted()) return interrupted_status();
+        lay_micro_geometry(t, (*g)->vertices, (*g)->triangles, (*g)->materials, out);
+      }
+    } else if (obj.type == ObjectType::kMesh) {
       auto mesh = load_mesh(obj.file);
       if (!mesh) return error("{}: {}: {}", source, obj.location, mesh.message());
       if (out.triangle_count() + mesh->triangle_count() > max_triangles)
@@ -88,16 +118,9 @@ Result<Mesh> build_explicit_mesh(const Scene& scene, size_t max_triangles, const
       append_triangle(out, v[0], v[1], v[2], uint32_t(obj.material));
       append_triangle(out, v[0], v[2], v[3], uint32_t(obj.material));
     } else {
-      const SceneTexture& texture = scene.textures[size_t(obj.texture)];
-      auto pack = packs.open(texture.pack);
-      if (!pack) return error("{}: {}: {}", source, obj.location, pack.message());
-      auto it = micro.find(pack->get());
-      if (it == micro.end()) {
-        auto g = load_texture_micro_geometry(texture, **pack, out);
-        if (!g) return error("{}: {}: {}", source, obj.location, g.message());
-        it = micro.emplace(pack->get(), std::move(g).value()).first;
-      }
-      const MicroGeometry& g = it->second;
+      auto micro_geometry = micro_of(obj);
+      if (!micro_geometry) return micro_geometry.status();
+      const MicroGeometry& g = **micro_geometry;
       const size_t tiles = size_t(obj.repeat_m) * size_t(obj.repeat_n);
       if (out.triangle_count() + tiles * (g.triangles.size() / 3) > max_triangles)
         return error("{}: {}: the explicit form would have more than {} triangles ({} tiles of {}){}", source,

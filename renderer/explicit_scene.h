@@ -1,6 +1,7 @@
 // The "explicit" form of a scene (docs/design.md §1, paper Fig. 7): every textured quad
-// replaced by its sample's micro-geometry tiled over it, every plain quad and
-// mesh as it is. This is the geometry the reference path tracer renders for
+// replaced by its sample's micro-geometry tiled over it, every textured mesh by
+// the micro-geometry laid over its triangles (renderer/textured_mesh.h), every
+// plain quad and mesh as it is. This is the geometry the reference path tracer renders for
 // ground truth, and what `loom-render --export-explicit` writes as OBJ+MTL so
 // any other renderer can load the very same triangles.
 //

@@ -55,6 +55,10 @@ Result<std::shared_ptr<const RadiosityTextures>> open_radiosity_textures(const S
     if (obj.texture < 0 || explicit_form) continue;
     if (size_t(obj.texture) >= scene.textures.size())
       return error("{}: {}: the texture is out of range", source, obj.location);
+    if (obj.type == ObjectType::kMesh)
+      return error("{}: {}: a textured mesh is rendered by --method path (and written by --export-explicit) only "
+                   "so far; radiosity and gathering take textured quads",
+                   source, obj.location);
     auto& slot = textures->list[size_t(obj.texture)];
     if (slot) continue;
     auto pack = packs.open(scene.textures[size_t(obj.texture)].pack);

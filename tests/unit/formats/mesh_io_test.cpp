@@ -131,6 +131,50 @@ TEST(MeshObj, LoadsQuadsAndMaterials) {
   EXPECT_TRUE(std::equal(pentagon.begin(), pentagon.end(), mesh->indices.end() - 9));
 }
 
+// Proves texture coordinates are read per triangle corner: OBJ vt (a quad's
+// fan keeps its corners' coordinates, a seam gives one position two), PLY u v
+// and s t per vertex; a file where one face lacks them has none, and says
+// which triangle.
+TEST(MeshUvs, ObjAndPlyTextureCoordinatesPerCorner) {
+  const fs::path dir = test_folder();
+  write_bytes(dir / "uv.obj",
+              "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 2 0\nvt 2 3\nvt 0 3\nvt 5 5\n"
+              "f 1/1 2/2 3/3 4/4\nf 2/5 3/3 1/1\n");
+  const Result<Mesh> obj = load_mesh(dir / "uv.obj");
+  ASSERT_TRUE(obj.is_ok()) << obj.message();
+  ASSERT_TRUE(obj->has_uvs());
+  ASSERT_EQ(obj->corner_uvs.size(), 9u);
+  const float expected[9][2] = {{0, 0}, {2, 0}, {2, 3}, {0, 0}, {2, 3}, {0, 3}, {5, 5}, {2, 3}, {0, 0}};
+  for (size_t k = 0; k < 9; ++k) {
+    EXPECT_FLOAT_EQ(obj->corner_uvs[k].x, expected[k][0]) << k;
+    EXPECT_FLOAT_EQ(obj->corner_uvs[k].y, expected[k][1]) << k;
+  }
+  write_bytes(dir / "partial.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\n"
+                                   "f 1/1 2/2 3/3\nf 1 3 4\n");
+  const Result<Mesh> partial = load_mesh(dir / "partial.obj");
+  ASSERT_TRUE(partial.is_ok()) << partial.message();
+  EXPECT_FALSE(partial->has_uvs());
+  EXPECT_EQ(partial->first_triangle_without_uvs, 1u);
+  for (const char* names : {"u v", "s t"}) {
+    const std::string a(1, names[0]), b(1, names[2]);
+    write_bytes(dir / "uv.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                                "property float z\nproperty float " + a + "\nproperty float " + b +
+                                    "\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
+                                    "0 0 0 0.5 0.25\n1 0 0 1.5 0.25\n0 1 0 0.5 1.25\n3 0 1 2\n");
+    const Result<Mesh> ply = load_mesh(dir / "uv.ply");
+    ASSERT_TRUE(ply.is_ok()) << ply.message();
+    ASSERT_TRUE(ply->has_uvs()) << names;
+    EXPECT_FLOAT_EQ(ply->corner_uvs[1].x, 1.5f);
+    EXPECT_FLOAT_EQ(ply->corner_uvs[2].y, 1.25f);
+  }
+  write_bytes(dir / "none.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                                "property float z\nelement face 1\nproperty list uchar int vertex_indices\n"
+                                "end_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
+  const Result<Mesh> none = load_mesh(dir / "none.ply");
+  ASSERT_TRUE(none.is_ok()) << none.message();
+  EXPECT_FALSE(none->has_uvs());
+}
+
 TEST(MeshObj, WriteThenLoadRoundTrips) {
   const fs::path dir = test_folder();
   Mesh mesh;

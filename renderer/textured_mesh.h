@@ -1,0 +1,65 @@
+// Textured meshes (docs/design.md §2.6): a triangle mesh whose texture
+// coordinates times the object's repeat are texture space, tile (i, j) the
+// square [i, i+1) x [j, j+1), one period of the sample.
+//
+// The map, one per triangle (decision: the per-triangle affine frame): the
+// affine map A taking the triangle's texture-space corners to its world
+// corners, plus the height along the triangle's unit normal scaled by its tile
+// size s = sqrt(world area / texture area):
+//   world(u, v, h) = A(u, v) + h s n.
+// On a flat mesh this is the quad's map exactly; on a curved one the micro-
+// geometry of two neighbouring triangles meets along their shared edge at h =
+// 0 and opens or overlaps above it by h times the angle between their normals.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "common/math.h"
+#include "common/mesh.h"
+#include "common/status.h"
+
+namespace loom::render {
+
+// A triangle's texture map stretched more than this (the ratio of its map's
+// singular values: a tile drawn that much longer one way than the other) is
+// refused, as the quads' kMaxTileAspect.
+inline constexpr float kMaxTextureStretch = 4.0f;
+
+struct TexturedTriangle {
+  uint32_t face = 0;       // the mesh's triangle
+  Vec2 uv[3];              // texture space (UVs times the repeat), counter-clockwise
+  Vec3 origin;             // world point of texture point uv[0]
+  Vec3 du, dv;             // world change per unit of u and of v
+  Vec3 normal;             // unit, the triangle's (v1 - v0) x (v2 - v0)
+  float tile_size = 1;     // world length of one unit of height
+
+  Vec3 world_from_texture(Vec3 t) const {
+    return origin + du * (t.x - uv[0].x) + dv * (t.y - uv[0].y) + normal * (t.z * tile_size);
+  }
+};
+
+// The map of every triangle of `mesh` with area (those without are left out,
+// as everywhere), with texture coordinates scaled by (repeat_m, repeat_n).
+// Refused, with one sentence naming `file` and the triangle: a mesh without
+// texture coordinates on every corner, a non-finite one, a triangle whose
+// texture coordinates have no area, mirrored ones (winding clockwise in
+// texture space seen from the front), and a map stretched beyond
+// kMaxTextureStretch.
+Result<std::vector<TexturedTriangle>> map_textured_mesh(const Mesh& mesh, int repeat_m, int repeat_n,
+                                                        const std::string& file);
+
+// The tiles (i, j) whose square the triangle's texture-space triangle
+// overlaps, by its bounding box: what laying the micro-geometry costs at most.
+size_t tiles_overlapped(const TexturedTriangle& t);
+
+// Appends to `out` the pack's micro-geometry (tile space, one tile:
+// `vertices`, `triangles`, and per triangle its material in `out`) laid over
+// the textured triangle: per tile its texture-space triangle overlaps, each
+// micro-triangle clipped to it (by the vertical planes through its edges:
+// exact, heights interpolated along the clipped edges) and mapped to the
+// world. Pieces without area are dropped.
+void lay_micro_geometry(const TexturedTriangle& t, const std::vector<Vec3>& vertices,
+                        const std::vector<uint32_t>& triangles, const std::vector<uint32_t>& materials, Mesh& out);
+
+}  // namespace loom::render
