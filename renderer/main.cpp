@@ -1,5 +1,6 @@
 // loom-render: renders a scene file to an EXR (and optionally a PNG preview).
 #include <bit>
+#include <cctype>
 #include <cstdio>
 #include <filesystem>
 #include <string>
@@ -83,6 +84,15 @@ int run(const Options& opt) {
   if (!opt.plan.empty() && opt.method != "gather")
     return fail(fmt::format("--plan records what a gathering render reads; it needs --method gather, not --method {}",
                             opt.method));
+  // -o writes OpenEXR whatever the name: a name that says otherwise (x.png)
+  // would get EXR bytes under it.
+  if (!opt.output.empty()) {
+    std::string ext = std::filesystem::path(opt.output).extension().string();
+    for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
+    if (ext != ".exr")
+      return fail(fmt::format("-o {}: the output is an OpenEXR image; name it .exr (--preview FILE.png writes a PNG)",
+                              opt.output));
+  }
   for (const std::string* name : {&opt.export_explicit, &opt.output, &opt.preview, &opt.stats, &opt.plan})
     if (!name->empty()) g_pending.push_back(*name);
   auto scene = load_scene(opt.scene);

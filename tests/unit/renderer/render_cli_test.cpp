@@ -132,6 +132,21 @@ TEST_F(RenderCli, ValidPackRenders) {
   EXPECT_TRUE(fs::exists(exr));
 }
 
+// Proves -o takes only an .exr name (it writes OpenEXR whatever the name):
+// x.png is refused in one sentence naming it, before anything is rendered,
+// and nothing is written; .EXR is an .exr.
+TEST_F(RenderCli, OutputThatIsNotExrIsRefused) {
+  const fs::path scene = write_scene(good_pack());
+  const fs::path png = folder_ / "out.png";
+  const ToolRun r = run(folder_, kRender, fmt::format("'{}' -o '{}' --spp 1 -q", scene.string(), png.string()));
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_NE(r.err.find("out.png: the output is an OpenEXR image; name it .exr"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(png));
+  const fs::path upper = folder_ / "OUT.EXR";
+  const ToolRun u = run(folder_, kRender, fmt::format("'{}' -o '{}' --spp 1 -q", scene.string(), upper.string()));
+  EXPECT_EQ(u.exit_code, 0) << u.err;
+}
+
 // The view plan hand-off: a gathering render writes --plan, loom-bake
 // --for-scene reads it and bakes the levels it names; other methods refuse
 // --plan before rendering.
