@@ -244,7 +244,7 @@ TEST(HemisphereBins, BilinearReadBetweenCentresIsExactForLinearTables) {
       }
       Rng rng(uint64_t(n), 5);
       for (int k = 0; k < 200; ++k) {
-        const double s = rng.uniform(), t = rng.uniform();
+        const double s = double(rng.uniform()), t = double(rng.uniform());
         Vec3 d = HemisphereBins::square_to_hemisphere(float(s), float(t));
         if (side == Side::kBack) d.z = -d.z;
         const HemisphereBins::Bilinear w = bins.sphere_bilinear(d);

@@ -34,8 +34,8 @@ TEST(ElementSampling, VisibilityIsWeightedByFormFactor) {
   const RadiosityNode em = standing_square();
   const Vec3 x(0.05f, 0, 0.5f), n(0, 1, 0);
   const std::array<Vec3, 4> lower = {Vec3(0, 0, 0), Vec3(0, 0.5f, 0), Vec3(0, 0.5f, 1), Vec3(0, 0, 1)};
-  const double f_lower = point_polygon_form_factor(x, n, lower);
-  const double f_all = point_polygon_form_factor(x, n, em.corners);
+  const double f_lower = double(point_polygon_form_factor(x, n, lower));
+  const double f_all = double(point_polygon_form_factor(x, n, em.corners));
   const double exact = f_lower / f_all;
   ElementCells cells;
   element_cells(em, em.corners, Vec3(0, 0.5f, 0.5f), x, n, cells);
@@ -70,7 +70,7 @@ TEST(ElementSampling, CellsByDistanceSumToTheElementsFormFactor) {
     const Vec3 x(d, 0.5f, 0.5f);
     ElementCells cells;
     element_cells(em, em.corners, centre, x, n, cells);
-    const double whole = point_polygon_form_factor(x, n, em.corners);
+    const double whole = double(point_polygon_form_factor(x, n, em.corners));
     ASSERT_GT(whole, 0.0);
     EXPECT_EQ(double(cells.total), whole) << "distance " << d;
     EXPECT_NEAR(double(cells.weights), whole, 0.05 * whole) << "distance " << d;
