@@ -195,6 +195,24 @@ class Parser {
     return it->second;
   }
 
+  // An object's "texture" and optional "repeat": [m, n] (default [1, 1]).
+  Status texture_and_repeat(const json& j, const std::string& at, SceneObject& obj,
+                            const std::map<std::string, int>& texs) const {
+    auto t = lookup(j["texture"], at + "/texture", texs, "texture");
+    if (!t) return t.status();
+    obj.texture = *t;
+    if (!j.contains("repeat")) return Status::ok();
+    const json& r = j["repeat"];
+    if (!r.is_array() || r.size() != 2) return fail(at + "/repeat", "expected [m, n], two positive integers");
+    auto m = integer(r[0], at + "/repeat/0", 1, kMaxRepeat);
+    if (!m) return m.status();
+    auto nn = integer(r[1], at + "/repeat/1", 1, kMaxRepeat);
+    if (!nn) return nn.status();
+    obj.repeat_m = *m;
+    obj.repeat_n = *nn;
+    return Status::ok();
+  }
+
   Status quad(const json& j, const std::string& at, SceneObject& obj,
               const std::map<std::string, int>& mats, const std::map<std::string, int>& texs) const {
     LOOM_RETURN_IF_ERROR(expect_keys(j, at, {"type", "vertices", "material", "texture", "repeat"}));
@@ -229,20 +247,7 @@ class Parser {
       if (!m) return m.status();
       obj.material = *m;
     } else {
-      auto t = lookup(j["texture"], at + "/texture", texs, "texture");
-      if (!t) return t.status();
-      obj.texture = *t;
-      if (j.contains("repeat")) {
-        const json& r = j["repeat"];
-        if (!r.is_array() || r.size() != 2)
-          return fail(at + "/repeat", "expected [m, n], two positive integers");
-        auto m = integer(r[0], at + "/repeat/0", 1, kMaxRepeat);
-        if (!m) return m.status();
-        auto nn = integer(r[1], at + "/repeat/1", 1, kMaxRepeat);
-        if (!nn) return nn.status();
-        obj.repeat_m = *m;
-        obj.repeat_n = *nn;
-      }
+      LOOM_RETURN_IF_ERROR(texture_and_repeat(j, at, obj, texs));
       LOOM_RETURN_IF_ERROR(check_tile(obj, at));
     }
     return Status::ok();
@@ -290,24 +295,9 @@ class Parser {
     }
     if (j.contains("repeat") && !j.contains("texture"))
       return fail(at + "/repeat", "\"repeat\" applies to textured meshes only");
-    if (j.contains("texture")) {
-      auto t = lookup(j["texture"], at + "/texture", texs, "texture");
-      if (!t) return t.status();
-      obj.texture = *t;
-      // The texture coordinates times the repeat are texture space; checked
-      // against the mesh where it is loaded (renderer/textured_mesh.h).
-      if (j.contains("repeat")) {
-        const json& r = j["repeat"];
-        if (!r.is_array() || r.size() != 2)
-          return fail(at + "/repeat", "expected [m, n], two positive integers");
-        auto m = integer(r[0], at + "/repeat/0", 1, kMaxRepeat);
-        if (!m) return m.status();
-        auto nn = integer(r[1], at + "/repeat/1", 1, kMaxRepeat);
-        if (!nn) return nn.status();
-        obj.repeat_m = *m;
-        obj.repeat_n = *nn;
-      }
-    }
+    // The texture coordinates times the repeat are texture space; checked
+    // against the mesh where it is loaded (renderer/textured_mesh.h).
+    if (j.contains("texture")) LOOM_RETURN_IF_ERROR(texture_and_repeat(j, at, obj, texs));
     return Status::ok();
   }
 
