@@ -91,11 +91,11 @@ Result<Mesh> build_explicit_mesh(const Scene& scene, size_t max_triangles, const
       if (!mapped) return error("{}: {}: {}", source, obj.location, mapped.message());
       auto g = micro_of(obj);
       if (!g) return g.status();
-      size_t most = 0;
-      for (const TexturedTriangle& t : *mapped) most += tiles_overlapped(t) * ((*g)->triangles.size() / 3);
-      if (out.triangle_count() + most > max_triangles)
-        return error("{}: {}: the explicit form could have up to {} triangles here, more than {}{}", source,
-                     obj.location, out.triangle_count() + most, max_triangles, why);
+      double most = double(out.triangle_count());
+      for (const TexturedTriangle& t : *mapped) most += tiles_overlapped(t) * double((*g)->triangles.size() / 3);
+      if (most > double(max_triangles))
+        return error("{}: {}: the explicit form could have up to {:.3g} triangles here, more than {}{}", source,
+                     obj.location, most, max_triangles, why);
       for (const TexturedTriangle& t : *mapped) {
         if (interrupted()) return interrupted_status();
         lay_micro_geometry(t, (*g)->vertices, (*g)->triangles, (*g)->materials, out);

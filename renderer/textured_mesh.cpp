@@ -76,11 +76,11 @@ Result<std::vector<TexturedTriangle>> map_textured_mesh(const Mesh& mesh, int re
   return out;
 }
 
-size_t tiles_overlapped(const TexturedTriangle& t) {
+double tiles_overlapped(const TexturedTriangle& t) {
   const float u0 = std::min({t.uv[0].x, t.uv[1].x, t.uv[2].x}), u1 = std::max({t.uv[0].x, t.uv[1].x, t.uv[2].x});
   const float v0 = std::min({t.uv[0].y, t.uv[1].y, t.uv[2].y}), v1 = std::max({t.uv[0].y, t.uv[1].y, t.uv[2].y});
   const double nu = std::ceil(double(u1)) - std::floor(double(u0)), nv = std::ceil(double(v1)) - std::floor(double(v0));
-  return size_t(std::max(nu, 1.0) * std::max(nv, 1.0));
+  return std::max(nu, 1.0) * std::max(nv, 1.0);
 }
 
 void lay_micro_geometry(const TexturedTriangle& t, const std::vector<Vec3>& vertices,

@@ -23,8 +23,10 @@ namespace loom::render {
 
 // A triangle's texture map stretched more than this (the ratio of its map's
 // singular values: a tile drawn that much longer one way than the other) is
-// refused, as the quads' kMaxTileAspect.
-inline constexpr float kMaxTextureStretch = 4.0f;
+// refused: the sample's period would no longer look like itself (a brick
+// drawn as a plank), which in a mesh is almost always a broken UV layout. (A
+// quad's repeat is chosen on purpose: its tiles may reach kMaxTileAspect.)
+inline constexpr float kMaxTextureStretch = 8.0f;
 
 struct TexturedTriangle {
   uint32_t face = 0;       // the mesh's triangle
@@ -50,8 +52,9 @@ Result<std::vector<TexturedTriangle>> map_textured_mesh(const Mesh& mesh, int re
                                                         const std::string& file);
 
 // The tiles (i, j) whose square the triangle's texture-space triangle
-// overlaps, by its bounding box: what laying the micro-geometry costs at most.
-size_t tiles_overlapped(const TexturedTriangle& t);
+// overlaps, by its bounding box: what laying the micro-geometry costs at most
+// (a double: texture coordinates may be finite but absurdly far apart).
+double tiles_overlapped(const TexturedTriangle& t);
 
 // Appends to `out` the pack's micro-geometry (tile space, one tile:
 // `vertices`, `triangles`, and per triangle its material in `out`) laid over

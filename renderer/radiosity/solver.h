@@ -102,10 +102,11 @@ class RadiositySolver {
   // A leaf's outgoing radiance from the irradiance h arriving per side and bin.
   void shade(uint32_t n, const Rgb* h);
   std::array<Rgb, 2> exitance_of(uint32_t n) const;
-  // Pushes gathered irradiance down (per side and incident bin; each child its
-  // quadrant's share of the node's links), pulls
-  // radiance up as the area-weighted mean. `change` collects the leaves'
-  // relative change of exitance.
+  // Pushes gathered irradiance down as a bilinear field (per side and incident
+  // bin; through the quadrant shares of the node's links), pulls radiance up as
+  // the area-weighted mean. `from_above` is the field the ancestors pushed, at
+  // the node's four corners (4 x 2 x bins values, corner j * 2 + i at u = i,
+  // v = j). `change` collects the leaves' relative change of exitance.
   void push_pull(uint32_t n, const Rgb* from_above, float floor, double& change);
   double push_pull_all(float floor);
 

@@ -187,6 +187,17 @@ TEST_F(TexturedMeshScene, TurnedTextureCoordinatesLayTheSampleByArea) {
   EXPECT_NEAR(area(*b) - lamp, expected, 1e-5 * expected);
 }
 
+// Proves texture coordinates finite but absurdly far apart (1e15 tiles a side)
+// are refused by the explicit form's size, before anything is laid out.
+TEST_F(TexturedMeshScene, HugeTextureCoordinatesAreRefusedBySize) {
+  ASSERT_TRUE(pack_ok_);
+  loom::test::write_text(*dir_ / "huge.obj", "v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\nvt 0 0\nvt 1e15 0\n"
+                                                 "vt 1e15 1e15\nvt 0 1e15\nf 1/1 2/2 3/3\nf 1/1 3/3 4/4\n");
+  auto b = build_explicit_mesh(load(R"({"type": "mesh", "file": "huge.obj", "texture": "t"})"));
+  ASSERT_FALSE(b);
+  EXPECT_NE(b.message().find("/objects/0: the explicit form could have up to"), std::string::npos) << b.message();
+}
+
 // Proves the methods that cannot take a textured mesh yet say so and write nothing.
 TEST_F(TexturedMeshScene, RadiosityAndGatheringRefuseATexturedMesh) {
   ASSERT_TRUE(pack_ok_);
