@@ -23,9 +23,13 @@ loom_test_binary(loom_renderer_tests renderer loom_renderer)
 if(TARGET loom_baker_tests AND TARGET loom-bake)
   add_dependencies(loom_baker_tests loom-bake)
 endif()
-# render_cli_test.cpp runs loom-render (and loom-bake for a small pack) as programs.
+# render_cli_test.cpp runs loom-render (and loom-bake for a small pack) as programs;
+# gather_test.cpp's lit walls generate the pebbles with loom-make-pebbles.
 if(TARGET loom_renderer_tests AND TARGET loom-render AND TARGET loom-bake)
   add_dependencies(loom_renderer_tests loom-render loom-bake)
+endif()
+if(TARGET loom_renderer_tests AND TARGET loom-make-pebbles)
+  add_dependencies(loom_renderer_tests loom-make-pebbles)
 endif()
 
 # Checks of the repository rather than of a library (label repo): nothing

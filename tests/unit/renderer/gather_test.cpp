@@ -1163,7 +1163,7 @@ TEST(GatherVirtual, LitWallOfEverySampleMatchesTheExplicitPathTracer) {
     const fs::path pack = dir / (std::string(name) + ".btfpack");
     const bool level_set = std::string(name) == "pebbles";
     std::string err;
-    if (level_set)  // 8 x 8 bins, loom-bake's default: 4 x 4 leave F_i's bins too coarse (below)
+    if (level_set)  // 8 x 8 bins, loom-bake's default: 4 x 4 leave F_i's bins too coarse (above)
       ASSERT_EQ(test::run_bake(kBake, pebbles, pack,
                                "--levels 3 --bins 8 --samples 64 --max-replicas 16 --bounces 100 --microfacets 64 "
                                "--shadow-rays 16 --form-factor-rays 16 --seed 1 --threads 2 -q",
