@@ -148,11 +148,6 @@ class Gatherer {
   // Fraction of light from `to` reaching `from` (RadiositySolution::transmission),
   // passing through patches `skip_a` and `skip_b` (the ends' own).
   float transmission(Vec3 from, Vec3 to, uint32_t skip_a, uint32_t skip_b, uint64_t& rays) const;
-  // A uniform point of the part of node `e` strictly in front of the plane
-  // through x with normal n (element_sampling.h).
-  bool point_in_front(const RadiosityNode& e, Vec3 x, Vec3 n, Rng& rng, Vec3& y) const {
-    return render::point_in_front(e, nodes_[e.root].corners, x, n, rng, y);
-  }
   // Element `em` (centroid `centre`) as x (unit normal n) sees it, cut for
   // sampling, and a point of it drawn by form factor (element_sampling.h).
   void element_cells(const RadiosityNode& em, Vec3 centre, Vec3 x, Vec3 n, ElementCells& out) const {

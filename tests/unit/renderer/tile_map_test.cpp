@@ -40,6 +40,12 @@ void heightfield(std::vector<Vec3>& positions, std::vector<uint32_t>& indices) {
     }
 }
 
+// The heightfield sample and its periodic tracer over the slab [0, 0.3].
+Result<PeriodicTracer> heightfield_tracer(std::vector<Vec3>& positions, std::vector<uint32_t>& indices) {
+  heightfield(positions, indices);
+  return PeriodicTracer::build(positions, indices, 0.0f, 0.3f);
+}
+
 TEST(TileMap, InvertsItselfOnATrapezoid) {
   const TileMap map(kTrapezoid, kM, kN);
   Rng rng(7);
@@ -89,8 +95,7 @@ void place_explicit(const TileMap& map, const std::vector<Vec3>& positions, cons
 TEST(TileMap, VirtualRayTracingSeesTheExplicitSurfaceOnATrapezoid) {
   std::vector<Vec3> positions;
   std::vector<uint32_t> indices;
-  heightfield(positions, indices);
-  auto tracer = PeriodicTracer::build(positions, indices, 0.0f, 0.3f);
+  auto tracer = heightfield_tracer(positions, indices);
   ASSERT_TRUE(tracer) << tracer.message();
   const TileMap map(kTrapezoid, kM, kN);
   auto device = RayDevice::create();
@@ -222,8 +227,7 @@ TEST(TileMap, VirtualRayTracingSeesFacesOnTheSlabTop) {
 TEST(TileMap, VirtualRayTracingEndsAtTheQuadsEdge) {
   std::vector<Vec3> positions;
   std::vector<uint32_t> indices;
-  heightfield(positions, indices);
-  auto tracer = PeriodicTracer::build(positions, indices, 0.0f, 0.3f);
+  auto tracer = heightfield_tracer(positions, indices);
   ASSERT_TRUE(tracer) << tracer.message();
   const TileMap map({Vec3(0, 0, 1), Vec3(3, 0, 1), Vec3(3, 2, 1), Vec3(0, 2, 1)}, kM, kN);
   auto device = RayDevice::create();
@@ -264,8 +268,7 @@ TEST(TileMap, VirtualRayTracingEndsAtTheQuadsEdge) {
 TEST(PeriodicTracer, MaxDistanceEndsTheRayThroughTheSide) {
   std::vector<Vec3> positions;
   std::vector<uint32_t> indices;
-  heightfield(positions, indices);
-  auto tracer = PeriodicTracer::build(positions, indices, 0.0f, 0.3f);
+  auto tracer = heightfield_tracer(positions, indices);
   ASSERT_TRUE(tracer) << tracer.message();
   const Vec3 origin(0.5f, 0.5f, 0.29f), dir = normalize(Vec3(1, 0.3f, -0.08f));
   const PeriodicHit far = tracer->trace(origin, dir);
