@@ -201,6 +201,11 @@ class Parser {
     auto t = lookup(j["texture"], at + "/texture", texs, "texture");
     if (!t) return t.status();
     obj.texture = *t;
+    for (const char* key : {"self_shadow", "interreflection"}) {
+      if (!j.contains(key)) continue;
+      if (!j[key].is_boolean()) return fail(at + "/" + key, "expected true or false");
+      (std::string(key) == "self_shadow" ? obj.self_shadow : obj.interreflection) = j[key].get<bool>();
+    }
     if (!j.contains("repeat")) return Status::ok();
     const json& r = j["repeat"];
     if (!r.is_array() || r.size() != 2) return fail(at + "/repeat", "expected [m, n], two positive integers");
@@ -215,7 +220,8 @@ class Parser {
 
   Status quad(const json& j, const std::string& at, SceneObject& obj,
               const std::map<std::string, int>& mats, const std::map<std::string, int>& texs) const {
-    LOOM_RETURN_IF_ERROR(expect_keys(j, at, {"type", "vertices", "material", "texture", "repeat"}));
+    LOOM_RETURN_IF_ERROR(
+        expect_keys(j, at, {"type", "vertices", "material", "texture", "repeat", "self_shadow", "interreflection"}));
     if (!j.contains("vertices")) return fail(at, "missing \"vertices\"; expected 4 points [x, y, z]");
     const json& v = j["vertices"];
     if (!v.is_array() || v.size() != 4)
@@ -242,7 +248,8 @@ class Parser {
     if (has_mat == has_tex)
       return fail(at, "expected exactly one of \"material\" or \"texture\"");
     if (has_mat) {
-      if (j.contains("repeat")) return fail(at + "/repeat", "\"repeat\" applies to textured quads only");
+      for (const char* key : {"repeat", "self_shadow", "interreflection"})
+        if (j.contains(key)) return fail(at + "/" + key, fmt::format("\"{}\" applies to textured quads only", key));
       auto m = lookup(j["material"], at + "/material", mats, "material");
       if (!m) return m.status();
       obj.material = *m;
@@ -278,7 +285,8 @@ class Parser {
 
   Status mesh(const json& j, const std::string& at, SceneObject& obj, const std::map<std::string, int>& mats,
               const std::map<std::string, int>& texs) const {
-    LOOM_RETURN_IF_ERROR(expect_keys(j, at, {"type", "file", "material", "texture", "repeat"}));
+    LOOM_RETURN_IF_ERROR(
+        expect_keys(j, at, {"type", "file", "material", "texture", "repeat", "self_shadow", "interreflection"}));
     if (!j.contains("file")) return fail(at, "missing \"file\"; expected the path of an .obj or .ply mesh");
     auto file = existing_file(j["file"], at + "/file");
     if (!file) return file.status();
@@ -293,8 +301,9 @@ class Parser {
       if (!m) return m.status();
       obj.material = *m;
     }
-    if (j.contains("repeat") && !j.contains("texture"))
-      return fail(at + "/repeat", "\"repeat\" applies to textured meshes only");
+    for (const char* key : {"repeat", "self_shadow", "interreflection"})
+      if (j.contains(key) && !j.contains("texture"))
+        return fail(at + "/" + key, fmt::format("\"{}\" applies to textured meshes only", key));
     // The texture coordinates times the repeat are texture space; checked
     // against the mesh where it is loaded (renderer/textured_mesh.h).
     if (j.contains("texture")) LOOM_RETURN_IF_ERROR(texture_and_repeat(j, at, obj, texs));

@@ -72,6 +72,11 @@ struct SceneObject {
   int texture = -1;                  // index into Scene::textures, or -1
   int repeat_m = 1, repeat_n = 1;    // textured quad: tiles along v0->v1 and v0->v3; textured mesh: the UVs' scale
   std::filesystem::path file;        // mesh only; resolved against the scene's folder
+  // Textured objects: whether final gathering's virtual ray tracing draws
+  // self-shadowing and texture-scale inter-reflection (F_i) on it (default
+  // both; the command line's --no-self-shadow and --no-interreflection turn
+  // them off everywhere).
+  bool self_shadow = true, interreflection = true;
 };
 
 struct Scene {

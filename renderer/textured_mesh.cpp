@@ -4,6 +4,9 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <map>
+#include <tuple>
+#include <utility>
 
 #include <fmt/format.h>
 
@@ -60,6 +63,9 @@ Result<std::vector<TexturedTriangle>> map_textured_mesh(const Mesh& mesh, int re
     t.origin = p0;
     t.normal = n / world_area2;
     t.tile_size = std::sqrt(world_area2 / uv_area2);
+    const Vec3 yz = cross(t.dv, t.normal), zx = cross(t.normal, t.du);
+    t.inv_u = yz / dot(t.du, yz);
+    t.inv_v = zx / dot(t.dv, zx);
     // The stretch: the ratio of the map's singular values.
     const float g11 = dot(t.du, t.du), g12 = dot(t.du, t.dv), g22 = dot(t.dv, t.dv);
     const float tr = g11 + g22, det = g11 * g22 - g12 * g12;
@@ -73,7 +79,43 @@ Result<std::vector<TexturedTriangle>> map_textured_mesh(const Mesh& mesh, int re
     out.push_back(t);
   }
   if (out.empty()) return error("{}: no triangle of the mesh has an area", file);
+  // Neighbours: triangles sharing an edge, matched by their corners'
+  // positions (not indices: a mesh may repeat a vertex along a UV seam).
+  using Key = std::array<float, 6>;
+  const auto key = [&](uint32_t f, int e) {
+    Vec3 a = mesh.positions[mesh.indices[3 * f + uint32_t(e)]];
+    Vec3 b = mesh.positions[mesh.indices[3 * f + uint32_t((e + 1) % 3)]];
+    if (std::tie(b.x, b.y, b.z) < std::tie(a.x, a.y, a.z)) std::swap(a, b);
+    return Key{a.x, a.y, a.z, b.x, b.y, b.z};
+  };
+  std::map<Key, std::vector<std::pair<int32_t, int>>> users;
+  for (size_t k = 0; k < out.size(); ++k)
+    for (int e = 0; e < 3; ++e) users[key(out[k].face, e)].emplace_back(int32_t(k), e);
+  for (const auto& [edge, list] : users)
+    if (list.size() == 2 && list[0].first != list[1].first) {
+      out[size_t(list[0].first)].neighbour[list[0].second] = list[1].first;
+      out[size_t(list[1].first)].neighbour[list[1].second] = list[0].first;
+    }
   return out;
+}
+
+float TexturedTriangle::distance_to_side(Vec3 p, Vec3 d, int& edge, int skip) const {
+  float best = std::numeric_limits<float>::infinity();
+  edge = -1;
+  for (int e = 0; e < 3; ++e) {
+    if (e == skip) continue;
+    // Inside is left of the counter-clockwise edge: f(s) = cross(b - a, p + s d - a) >= 0.
+    const Vec2 a = uv[e], along = minus(uv[(e + 1) % 3], a);
+    const float f0 = cross2(along, Vec2{p.x - a.x, p.y - a.y});
+    const float g = cross2(along, Vec2{d.x, d.y});
+    if (!(g < 0)) continue;
+    const float s = std::max(f0 / -g, 0.0f);
+    if (s < best) {
+      best = s;
+      edge = e;
+    }
+  }
+  return best;
 }
 
 double tiles_overlapped(const TexturedTriangle& t) {

@@ -12,6 +12,7 @@
 // 0 and opens or overlaps above it by h times the angle between their normals.
 #pragma once
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -36,9 +37,33 @@ struct TexturedTriangle {
   Vec3 normal;             // unit, the triangle's (v1 - v0) x (v2 - v0)
   float tile_size = 1;     // world length of one unit of height
 
+  Vec3 inv_u, inv_v;        // the rows of the in-plane inverse: u - uv[0].x = inv_u . (p - origin)
+  // Across edge (e, e + 1): the one other triangle with area that has both its
+  // corners' positions (its index among map_textured_mesh's triangles; the
+  // patch scene makes it a patch id), or -1 on the mesh's boundary (or where
+  // more than two triangles meet). Virtual ray tracing walks across them.
+  int32_t neighbour[3] = {-1, -1, -1};
+
   Vec3 world_from_texture(Vec3 t) const {
     return origin + du * (t.x - uv[0].x) + dv * (t.y - uv[0].y) + normal * (t.z * tile_size);
   }
+  // The inverse, over the whole plane and slab (not clamped to the triangle).
+  Vec3 texture_from_world(Vec3 p) const {
+    const Vec3 d = p - origin;
+    return {uv[0].x + dot(inv_u, d), uv[0].y + dot(inv_v, d), dot(normal, d) / tile_size};
+  }
+  // A texture-space normal in the world (unit): by the cofactor matrix of the map.
+  Vec3 normal_to_world(Vec3 n) const {
+    const Vec3 dz = normal * tile_size;
+    return normalize(cross(dv, dz) * n.x + cross(dz, du) * n.y + cross(du, dv) * n.z);
+  }
+  // How far (texture units) the line from texture point p runs along the
+  // texture-space direction d (any length: the distance is in units of it)
+  // before it leaves the triangle's prism for good, and through which side
+  // `edge` (of the sides it moves away from the first it crosses; 0 if it is
+  // already beyond one; infinite, edge -1, for a direction along the normal),
+  // leaving out side `skip` (-1: none).
+  float distance_to_side(Vec3 p, Vec3 d, int& edge, int skip = -1) const;
 };
 
 // The map of every triangle of `mesh` with area (those without are left out,

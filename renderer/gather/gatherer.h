@@ -20,6 +20,7 @@
 #include "formats/pack.h"
 #include "renderer/gather/element_sampling.h"
 #include "renderer/gather/gather.h"
+#include "renderer/gather/virtual_tracing.h"
 #include "renderer/radiosity/form_factor.h"
 #include "renderer/radiosity/patch_scene.h"
 #include "renderer/radiosity/radiosity.h"
@@ -181,6 +182,14 @@ class Gatherer {
                      Rng& rng, GatherScratch& scratch) const;
   Rgb shade_virtual(uint32_t patch, const Ray& ray, float spread, int depth, Rng& rng,
                     GatherScratch& scratch) const;
+  // The same through the slab of a tile of a quad or of a mesh triangle (virtual_tracing.h).
+  template <typename Slab>
+  Rgb shade_virtual(const Slab& slab, uint32_t patch, const Ray& ray, float spread, int depth, Rng& rng,
+                    GatherScratch& scratch) const;
+  // The initial patch a texture point of `slab` (over `patch`) lies over, and
+  // (u, v) there, for its leaf.
+  uint32_t patch_under(const QuadSlab& slab, uint32_t patch, Vec3 unwrapped, Vec2& uv) const;
+  uint32_t patch_under(const TriangleSlab& slab, uint32_t patch, Vec3 unwrapped, Vec2& uv) const;
   Rgb shade_plain(uint32_t patch, const Hit& hit, const Ray& ray, Rng& rng, GatherScratch& scratch) const;
 
   const Scene& scene_;

@@ -42,8 +42,7 @@ Rgb Gatherer::shade_textured(uint32_t patch, const Hit& hit, const Ray& ray, flo
   const Vec2 uv = patches_.hit_uv(hit, ray);
   const float distance = hit.t;
   const float cosine = std::max(std::fabs(dot(root.normal, ray.dir)), 0.02f);
-  // A textured patch is one tile; its corners are its TileMap::tile_corners.
-  const float tile_size = TileMap::tile_size_of(root.corners);
+  const float tile_size = patches_.tile_size(patch);
   const float footprint = std::max(distance * spread / std::sqrt(cosine) / tile_size, 1e-12f);
   const float lambda = std::log2(1.0f / footprint);
   const int bottom = tx.levels - 1;
@@ -75,10 +74,11 @@ Rgb Gatherer::shade_textured(uint32_t patch, const Hit& hit, const Ray& ray, flo
                 });
 
   float t0 = 0, t1 = 0;
-  Rgb l = shade_level(leaf, tx, l0, uv, ray.dir, incoming, t0) * (1 - f);
+  const Vec2 cell_uv = patches_.tile_uv(patch, uv);
+  Rgb l = shade_level(leaf, tx, l0, cell_uv, ray.dir, incoming, t0) * (1 - f);
   use.level_weight[size_t(l0)] += double(1 - f);
   if (f > 0) {
-    l += shade_level(leaf, tx, l0 + 1, uv, ray.dir, incoming, t1) * f;
+    l += shade_level(leaf, tx, l0 + 1, cell_uv, ray.dir, incoming, t1) * f;
     use.level_weight[size_t(l0) + 1] += double(f);
   }
   const float transparency = t0 * (1 - f) + t1 * f;

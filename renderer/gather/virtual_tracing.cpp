@@ -21,84 +21,261 @@ constexpr uint64_t kSelfShadowStream = 0x73656c6673686477ULL;
 
 }  // namespace
 
-VirtualHit trace_virtual(const TileMap& map, int i, int j, const PeriodicTracer& micro, const Ray& ray) {
-  VirtualHit out;
+namespace {
+
+// Where a ray crosses the slab of a surface of unit normal n through `origin`,
+// tile size s: the ray parameters where it enters (its top from the front,
+// its bottom from the back, or where it starts if it starts inside) and
+// where it would leave on the other face, the face it leaves through, and
+// false for a ray parallel to the slab. The slab is padded by a hair: a face
+// lying on z_max (a flat top, a wire's upper side) would otherwise sit at the
+// segment's very start, where the rounding of the mapped entry point can put
+// it behind the ray, which then sees the sample from inside.
+struct SlabSpan {
+  float t_entry = 0, t_exit = 0;
+  TraceEnd far_face = TraceEnd::kExitBack;
+};
+bool slab_span(Vec3 origin, Vec3 n, float s, const PeriodicTracer& micro, const Ray& ray, SlabSpan& span) {
   // Heights along the ray, in tile units: h(t) = h0 + dh t.
-  const Vec3 origin = map.quad()[0];
-  const float h0 = dot(ray.origin - origin, map.normal()) / map.tile_size();
-  const float dh = dot(ray.dir, map.normal()) / map.tile_size();
-  if (!(dh != 0) || !std::isfinite(dh)) return out;
-  // Enter the slab where the ray reaches its top (from the front) or bottom
-  // (from the back), or where it starts if it starts inside; leave it on the
-  // other face.
-  // The slab padded by a hair: a face lying on z_max (a flat top, a wire's
-  // upper side) would otherwise sit at the segment's very start, where the
-  // rounding of the mapped entry point can put it behind the ray, which then
-  // sees the sample from inside.
+  const float h0 = dot(ray.origin - origin, n) / s;
+  const float dh = dot(ray.dir, n) / s;
+  if (!(dh != 0) || !std::isfinite(dh)) return false;
   const float pad = slab_pad(micro);
   const float entry_z = dh < 0 ? micro.z_max() + pad : micro.z_min() - pad;
   const float exit_z = dh < 0 ? micro.z_min() - pad : micro.z_max() + pad;
-  const float t_entry = std::max((entry_z - h0) / dh, std::max(ray.tmin, 0.0f));
-  const float t_exit = (exit_z - h0) / dh;
-  out.t = t_entry;
-  const TraceEnd far_face = dh < 0 ? TraceEnd::kExitBack : TraceEnd::kExitFront;
-  out.end = far_face;
+  span.t_entry = std::max((entry_z - h0) / dh, std::max(ray.tmin, 0.0f));
+  span.t_exit = (exit_z - h0) / dh;
+  span.far_face = dh < 0 ? TraceEnd::kExitBack : TraceEnd::kExitFront;
+  return true;
+}
+
+}  // namespace
+
+VirtualHit trace_virtual(const QuadSlab& slab, const PeriodicTracer& micro, const Ray& ray) {
+  VirtualHit out;
+  SlabSpan span;
+  if (!slab_span(slab.origin(), slab.normal(), slab.tile_size(), micro, ray, span)) return out;
+  out.t = span.t_entry;
+  out.end = span.far_face;
   out.through = true;
-  if (!(t_exit > t_entry)) return out;
-  const Vec3 a = map.tile_from_world(i, j, ray.origin + ray.dir * t_entry);
-  const Vec3 b = map.tile_from_world_unclamped(i, j, ray.origin + ray.dir * t_exit);
+  if (!(span.t_exit > span.t_entry)) return out;
+  const Vec3 a = slab.map.tile_from_world(slab.i, slab.j, ray.origin + ray.dir * span.t_entry);
+  const Vec3 b = slab.to_texture(ray.origin + ray.dir * span.t_exit);
   const Vec3 segment = b - a;
   const float length_tile = length(segment);
   if (!(length_tile > 0)) return out;
   const Vec3 d = segment / length_tile;
   // The tiling ends at the quad's edges: a ray that runs past one before
   // touching anything leaves through the side and goes on in the scene.
-  const PeriodicHit h = micro.trace(a, d, map.distance_to_edge(i, j, a, d));
+  const PeriodicHit h = micro.trace(a, d, slab.map.distance_to_edge(slab.i, slab.j, a, d));
   out.queries = h.queries;
   out.end = h.end;
-  out.through = h.end == far_face || h.end == TraceEnd::kExitSide;
-  out.t = t_entry + (t_exit - t_entry) * std::min(h.distance / length_tile, 1.0f);
+  out.through = h.end == span.far_face || h.end == TraceEnd::kExitSide;
+  out.t = span.t_entry + (span.t_exit - span.t_entry) * std::min(h.distance / length_tile, 1.0f);
   if (h.end != TraceEnd::kHit) return out;
   out.triangle = h.triangle;
   out.tile_point = a + d * h.distance;
-  out.point = map.world_from_tile(i, j, out.tile_point);
+  out.point = slab.to_world(out.tile_point);
   out.tile_normal = h.normal;
-  out.normal = map.normal_to_world(i, j, out.tile_point, h.normal);
+  out.normal = slab.normal_to_world(out.tile_point, h.normal);
+  return out;
+}
+
+namespace {
+
+// The side of triangle `t` shared with patch `from` (-1: none). A walk does
+// not leave a triangle back through the side it came in by: where the two
+// frames disagree about which way the ray crosses it (the line runs steeply
+// over a fold), it goes on in the new triangle's frame rather than bouncing
+// between the two.
+int entry_side(const TexturedTriangle& t, uint32_t from) {
+  for (int e = 0; e < 3; ++e)
+    if (t.neighbour[e] == int32_t(from)) return e;
+  return -1;
+}
+
+}  // namespace
+
+MeshWalk walk_mesh(const PatchScene& scene, uint32_t patch, const PeriodicTracer& micro, Vec3 p, Vec3 w,
+                   bool visibility_only) {
+  MeshWalk out;
+  out.patch = patch;
+  int came_through = -1;
+  for (int step = 0; step < kMaxWalkSteps; ++step) {
+    const TexturedTriangle& t = scene.mesh_triangle(out.patch);
+    const Vec3 x = p + w * out.distance;
+    const Vec3 a = t.texture_from_world(x);
+    Vec3 d = t.texture_from_world(x + w) - a;  // texture units per unit of world distance
+    const float rate = length(d);
+    if (!(rate > 0)) return out;
+    d = d / rate;
+    int edge = -1;
+    const float to_side = t.distance_to_side(a, d, edge, came_through);
+    const PeriodicHit h = visibility_only ? PeriodicHit{} : micro.trace(a, d, to_side);
+    TraceEnd end = h.end;
+    if (visibility_only) {
+      const PeriodicTracer::Visibility v = micro.visibility(a, d, to_side);
+      end = v.end;
+      out.queries += v.queries;
+    } else {
+      out.queries += h.queries;
+    }
+    if (end != TraceEnd::kExitSide) {
+      out.end = end;
+      if (end == TraceEnd::kHit && !visibility_only) {
+        out.hit = h;
+        out.texture_point = a + d * h.distance;
+        out.distance += h.distance / rate;
+      }
+      return out;
+    }
+    // Through side `edge` into the neighbour, or out of the mesh.
+    out.distance += to_side / rate;
+    const int32_t next = edge >= 0 ? t.neighbour[edge] : -1;
+    if (next < 0 || !scene.textured_triangle(uint32_t(next))) {
+      out.end = TraceEnd::kExitSide;
+      return out;
+    }
+    came_through = entry_side(scene.mesh_triangle(uint32_t(next)), out.patch);
+    out.patch = uint32_t(next);
+  }
+  out.end = TraceEnd::kLost;
+  return out;
+}
+
+uint32_t locate_on_mesh(const PatchScene& scene, uint32_t patch, Vec3 p, Vec3 w, float distance) {
+  float travelled = 0;
+  int came_through = -1;
+  for (int step = 0; step < kMaxWalkSteps; ++step) {
+    const TexturedTriangle& t = scene.mesh_triangle(patch);
+    const Vec3 x = p + w * travelled;
+    const Vec3 a = t.texture_from_world(x);
+    Vec3 d = t.texture_from_world(x + w) - a;
+    d.z = 0;  // across the surface only
+    const float rate = length(d);
+    if (!(rate > 0)) return patch;
+    int edge = -1;
+    const float to_side = t.distance_to_side(a, d / rate, edge, came_through) / rate;
+    if (travelled + to_side >= distance || edge < 0) return patch;
+    travelled += to_side;
+    const int32_t next = t.neighbour[edge];
+    if (next < 0 || !scene.textured_triangle(uint32_t(next))) return patch;
+    came_through = entry_side(scene.mesh_triangle(uint32_t(next)), patch);
+    patch = uint32_t(next);
+  }
+  return patch;
+}
+
+VirtualHit trace_virtual(const TriangleSlab& slab, const PeriodicTracer& micro, const Ray& ray) {
+  VirtualHit out;
+  SlabSpan span;
+  if (!slab_span(slab.origin(), slab.normal(), slab.tile_size(), micro, ray, span)) return out;
+  out.t = span.t_entry;
+  out.end = span.far_face;
+  out.through = true;
+  if (!(span.t_exit > span.t_entry)) return out;
+  // The ray met the triangle's plane (h = 0) inside it; it entered the slab
+  // over whichever triangle lies that far back across the surface.
+  const float h0 = dot(ray.origin - slab.origin(), slab.normal());
+  const float dh = dot(ray.dir, slab.normal());
+  const float t_base = -h0 / dh;
+  const Vec3 base = ray.origin + ray.dir * t_base;
+  const float back = t_base - span.t_entry;
+  const uint32_t start = back > 0 ? locate_on_mesh(slab.scene, slab.patch, base, -ray.dir, back)
+                                  : locate_on_mesh(slab.scene, slab.patch, base, ray.dir, -back);
+  const float scale = length(ray.dir);
+  const Vec3 w = ray.dir / scale;
+  const MeshWalk walk = walk_mesh(slab.scene, start, micro, ray.origin + ray.dir * span.t_entry, w, false);
+  out.queries = walk.queries;
+  out.end = walk.end;
+  out.through = walk.end == TraceEnd::kExitFront || walk.end == TraceEnd::kExitBack || walk.end == TraceEnd::kExitSide;
+  out.t = span.t_entry + walk.distance / scale;
+  out.patch = walk.patch;
+  if (walk.end != TraceEnd::kHit) return out;
+  const TriangleSlab at = slab.at(walk.patch);
+  out.triangle = walk.hit.triangle;
+  out.tile_point = walk.texture_point;
+  out.point = at.to_world(out.tile_point);
+  out.tile_normal = walk.hit.normal;
+  out.normal = at.normal_to_world(out.tile_point, walk.hit.normal);
   return out;
 }
 
 Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float spread, int depth,
                             Rng& rng, GatherScratch& scratch) const {
+  int tile_i = 0, tile_j = 0;
+  if (const TileMap* map = patches_.tile_map(patch, tile_i, tile_j))
+    return shade_virtual(QuadSlab{*map, tile_i, tile_j}, patch, ray, spread, depth, rng, scratch);
+  if (patches_.textured_triangle(patch))
+    return shade_virtual(TriangleSlab{patches_, patch}, patch, ray, spread, depth, rng, scratch);
+  return Rgb(0.0f);
+}
+
+uint32_t Gatherer::patch_under(const QuadSlab&, uint32_t patch, Vec3 unwrapped, Vec2& uv) const {
+  // The tile (of this quad) the point lies over, and (u, v) there.
+  uint32_t over = patch;
+  uv = {unwrapped.x - std::floor(unwrapped.x), unwrapped.y - std::floor(unwrapped.y)};
+  const int step_u = int(std::floor(unwrapped.x)), step_v = int(std::floor(unwrapped.y));
+  if (step_u != 0 || step_v != 0) {
+    int32_t q = int32_t(patch);
+    if (std::abs(step_u) == 1 && q >= 0)
+      if (const std::array<int32_t, 4>* nb = patches_.neighbours(uint32_t(q))) q = (*nb)[step_u < 0 ? 0 : 1];
+    if (std::abs(step_u) > 1) q = -1;
+    if (std::abs(step_v) == 1 && q >= 0)
+      if (const std::array<int32_t, 4>* nb = patches_.neighbours(uint32_t(q))) q = (*nb)[step_v < 0 ? 2 : 3];
+    if (std::abs(step_v) > 1) q = -1;
+    if (q >= 0) {
+      over = uint32_t(q);
+    } else {
+      uv = {std::clamp(unwrapped.x, 0.0f, 1.0f), std::clamp(unwrapped.y, 0.0f, 1.0f)};
+    }
+  }
+  return over;
+}
+
+uint32_t Gatherer::patch_under(const TriangleSlab& slab, uint32_t patch, Vec3 unwrapped, Vec2& uv) const {
+  // The triangle itself, at the nearest point of it (a hit of its map's
+  // extension lies just beyond a side).
+  uv = root_uv_of_texture_point(slab.tri(), {unwrapped.x, unwrapped.y});
+  return patch;
+}
+
+namespace {
+
+// Occlusion through the micro-geometry from texture point `from` of `slab`
+// (already off the micro-surface) along the unit texture-space direction d,
+// world direction wd: over a quad, to its edge; over a mesh, walking across
+// its triangles.
+PeriodicTracer::Visibility slab_visibility(const QuadSlab& slab, const PeriodicTracer& micro, Vec3 from, Vec3 d,
+                                           Vec3) {
+  return micro.visibility(from, d, slab.map.distance_to_edge(slab.i, slab.j, from, d));
+}
+PeriodicTracer::Visibility slab_visibility(const TriangleSlab& slab, const PeriodicTracer& micro, Vec3 from, Vec3,
+                                           Vec3 wd) {
+  const MeshWalk walk = walk_mesh(slab.scene, slab.patch, micro, slab.to_world(from), wd, true);
+  return {walk.end, walk.queries};
+}
+
+}  // namespace
+
+template <typename Slab>
+Rgb Gatherer::shade_virtual(const Slab& slab, uint32_t patch, const Ray& ray, float spread, int depth, Rng& rng,
+                            GatherScratch& scratch) const {
   const RadiosityNode& root = nodes_[patch];
   const GatherTexture& tx = textures_[size_t(root.texture)];
   const PeriodicTracer& micro = *tx.micro;
-  int tile_i = 0, tile_j = 0;
-  const TileMap* map = patches_.tile_map(patch, tile_i, tile_j);
-  if (!map) return Rgb(0.0f);
-  const VirtualHit h = trace_virtual(*map, tile_i, tile_j, micro, ray);
+  const VirtualHit h = trace_virtual(slab, micro, ray);
   scratch.counters.virtual_queries += h.queries;
   if (h.end == TraceEnd::kHit) {
     const Vec3 unwrapped = h.tile_point;
     const Vec3 x = h.point;
-    // The tile (of this quad) the hit lies over, and (u, v) there.
-    uint32_t over = patch;
-    float u = unwrapped.x - std::floor(unwrapped.x), v = unwrapped.y - std::floor(unwrapped.y);
-    const int step_u = int(std::floor(unwrapped.x)), step_v = int(std::floor(unwrapped.y));
-    if (step_u != 0 || step_v != 0) {
-      int32_t q = int32_t(patch);
-      if (std::abs(step_u) == 1 && q >= 0)
-        if (const std::array<int32_t, 4>* nb = patches_.neighbours(uint32_t(q))) q = (*nb)[step_u < 0 ? 0 : 1];
-      if (std::abs(step_u) > 1) q = -1;
-      if (std::abs(step_v) == 1 && q >= 0)
-        if (const std::array<int32_t, 4>* nb = patches_.neighbours(uint32_t(q))) q = (*nb)[step_v < 0 ? 2 : 3];
-      if (std::abs(step_v) > 1) q = -1;
-      if (q >= 0) {
-        over = uint32_t(q);
-      } else {
-        u = std::clamp(unwrapped.x, 0.0f, 1.0f);
-        v = std::clamp(unwrapped.y, 0.0f, 1.0f);
-      }
-    }
+    // The slab of the surface the hit lies over (a mesh's walk may end in a
+    // neighbouring triangle, whose texture space the hit is given in).
+    const uint32_t frame = h.patch == kInvalidId ? patch : h.patch;
+    const Slab at = slab.at(frame);
+    Vec2 uv;
+    const uint32_t over = patch_under(at, frame, unwrapped, uv);
+    const float u = uv.x, v = uv.y;
     const uint32_t leaf_id = sol_.leaf_at(over, u, v);
     const RadiosityNode& leaf = nodes_[leaf_id];
     const LeafGather& g = gathered(leaf_id, scratch.counters);
@@ -109,24 +286,25 @@ Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float spread, int de
     const bool front_seen = dot(n_world, ray.dir) < 0;
     const Vec3 facing = front_seen ? n_world : -n_world;
     const uint32_t tri = h.triangle;
-    const bool shadows = options_.self_shadow;
+    const uint8_t off = patches_.effects_off(patch);
+    const bool shadows = options_.self_shadow && (off & kNoSelfShadow) == 0;
     // Self-shadowing at the hit itself: whether light from world direction wd
     // gets there through the periodic micro-geometry (one occlusion ray from
     // the hit, off the side of the micro-surface wd lies on).
     auto micro_visible = [&](Vec3 wd) {
-      const Vec3 ahead = map->tile_from_world_unclamped(tile_i, tile_j, x + wd * map->tile_size());
-      Vec3 d = ahead - map->tile_from_world_unclamped(tile_i, tile_j, x);
+      const Vec3 ahead = at.to_texture(x + wd * at.tile_size());
+      Vec3 d = ahead - at.to_texture(x);
       const float len = length(d);
       if (!(len > 0)) return true;
       d = d / len;
       const float side = dot(h.tile_normal, d) >= 0 ? 1.0f : -1.0f;
       const Vec3 from = unwrapped + h.tile_normal * (side * micro.epsilon());
-      const PeriodicTracer::Visibility vis = micro.visibility(from, d, map->distance_to_edge(tile_i, tile_j, from, d));
+      const PeriodicTracer::Visibility vis = slab_visibility(at, micro, from, d, wd);
       scratch.counters.self_shadow += vis.queries;
       return vis.end != TraceEnd::kHit && vis.end != TraceEnd::kLost;
     };
     const Rgb rho = tx.reflectance[tri] * kInvPi, tau = tx.transmittance[tri] * kInvPi;
-    const bool fi = options_.interreflection && front_seen && tx.interreflection.patch_count() > tri;
+    const bool fi = options_.interreflection && (off & kNoInterreflection) == 0 && front_seen && tx.interreflection.patch_count() > tri;
     const auto sphere = 2 * size_t(tx.tables->count);
     const float* f = fi ? tx.interreflection.data().data() + size_t(tri) * sphere * 3 : nullptr;
     // What arrives from the scene along wd at y, from where the line leaves
@@ -134,10 +312,10 @@ Rgb Gatherer::shade_virtual(uint32_t patch, const Ray& ray, float spread, int de
     // neighbouring tiles' patches and be shadowed twice (by the micro-geometry
     // it traced and by their transparency).
     const float pad = slab_pad(micro);
-    const float hx = dot(x - map->quad()[0], map->normal()) / map->tile_size();
+    const float hx = dot(x - at.origin(), at.normal()) / at.tile_size();
     auto scene_transmission = [&](Vec3 wd, Vec3 y, uint32_t emitter_root) {
-      const float dh = dot(wd, map->normal()) / map->tile_size();
-      Vec3 from = offset_ray_origin(x, dh >= 0 ? map->normal() : -map->normal(), patches_.scale());
+      const float dh = dot(wd, at.normal()) / at.tile_size();
+      Vec3 from = offset_ray_origin(x, dh >= 0 ? at.normal() : -at.normal(), patches_.scale());
       if (dh != 0) {
         const float top = dh > 0 ? std::max(micro.z_max(), 0.0f) + pad : std::min(micro.z_min(), 0.0f) - pad;
         const float t = (top - hx) / dh;

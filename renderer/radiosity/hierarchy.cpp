@@ -17,6 +17,9 @@ void init_node_geometry(RadiosityNode& n, const std::array<Vec3, 4>& root_corner
   // derivatives (which vanish at the collapsed corner).
   n.normal = n.triangle ? normalize(cross(root_corners[1] - root_corners[0], root_corners[2] - root_corners[0]))
                         : normalize(cross(du, bilerp_dv(root_corners, uc)));
+  // A textured mesh triangle's tile frame is its texture's u axis, set on the
+  // root (make_initial_patches) and kept by its sub-patches, which share its plane.
+  if (n.triangle && n.texture >= 0 && length(n.tangent) > 0) return;
   // Gram-Schmidt, so the tile frame stays orthonormal on skewed quads.
   Vec3 t = du - n.normal * dot(du, n.normal);
   if (!(length(t) > 0)) t = Frame::from_normal(n.normal).s;

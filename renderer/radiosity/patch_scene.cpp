@@ -55,10 +55,6 @@ Result<std::shared_ptr<const RadiosityTextures>> open_radiosity_textures(const S
     if (obj.texture < 0 || explicit_form) continue;
     if (size_t(obj.texture) >= scene.textures.size())
       return error("{}: {}: the texture is out of range", source, obj.location);
-    if (obj.type == ObjectType::kMesh)
-      return error("{}: {}: a textured mesh is rendered by --method path (and written by --export-explicit) only "
-                   "so far; radiosity and gathering take textured quads",
-                   source, obj.location);
     auto& slot = textures->list[size_t(obj.texture)];
     if (slot) continue;
     auto pack = packs.open(scene.textures[size_t(obj.texture)].pack);
@@ -118,7 +114,7 @@ Result<InitialPatches> make_initial_patches(const Scene& scene, const RadiosityO
 
   // Plain quads, mesh triangles and textured tiles, in scene order.
   auto add_patch = [&](const std::array<Vec3, 4>& corners, bool triangle, int texture, Rgb albedo, Rgb transmittance,
-                       Rgb emission, TileRef tile = TileRef()) {
+                       Rgb emission, TileRef tile = TileRef(), int32_t triangle_map = -1) {
     RadiosityNode n;
     n.corners = corners;
     n.triangle = triangle;
@@ -132,11 +128,21 @@ Result<InitialPatches> make_initial_patches(const Scene& scene, const RadiosityO
     n.emitted_exitance = emission * kPi;
     n.exitance = {n.emitted_exitance, Rgb()};
     init_node_geometry(n, corners);
+    if (triangle_map >= 0) {
+      // The tile frame's x is the texture's u axis in the triangle's plane.
+      const Vec3 du = out.textured_triangles[size_t(triangle_map)].du;
+      const Vec3 t = du - n.normal * dot(du, n.normal);
+      if (length(t) > 0) n.tangent = normalize(t);
+    }
     const uint32_t id = push_node(out.nodes, out.radiance, n);
     if (texture < 0) out.radiance[out.nodes[id].offset] = emission;
     if (tile.map >= 0) {
       out.tiles.resize(out.nodes.size());
       out.tiles[id] = tile;
+    }
+    if (triangle_map >= 0) {
+      out.triangle_map.resize(out.nodes.size(), -1);
+      out.triangle_map[id] = triangle_map;
     }
   };
   if (options.explicit_form) {
@@ -170,11 +176,48 @@ Result<InitialPatches> make_initial_patches(const Scene& scene, const RadiosityO
     if (!contact_quads.empty()) scale = length(hi - lo);
   }
   for (const SceneObject& obj : scene.objects) {
+    const size_t first_patch = out.nodes.size();
+    const uint8_t off = uint8_t((obj.self_shadow ? 0 : kNoSelfShadow) | (obj.interreflection ? 0 : kNoInterreflection));
+    // The object's switches on its patches, once they are made.
+    const auto mark = [&] {
+      if (off == 0) return;
+      out.effects_off.resize(out.nodes.size(), 0);
+      std::fill(out.effects_off.begin() + std::ptrdiff_t(first_patch), out.effects_off.end(), off);
+    };
     if (obj.type == ObjectType::kMesh) {
       if (obj.material >= 0 && size_t(obj.material) >= scene.materials.size())
         return error("{}: {}: the mesh's material is out of range", source, obj.location);
       auto mesh = load_mesh(obj.file);
       if (!mesh) return error("{}: {}: {}", source, obj.location, mesh.message());
+      const bool textured =
+          obj.texture >= 0 && size_t(obj.texture) < textures.list.size() && textures.list[size_t(obj.texture)];
+      if (textured) {
+        // Every triangle one patch, mapped to texture space by its UVs
+        // (renderer/textured_mesh.h), its sub-patches reading the pack's
+        // cells under them.
+        auto mapped = map_textured_mesh(*mesh, obj.repeat_m, obj.repeat_n, obj.file.string());
+        if (!mapped) return error("{}: {}: {}", source, obj.location, mapped.message());
+        LOOM_RETURN_IF_ERROR(plan(mapped->size(), uint64_t(textures.list[size_t(obj.texture)]->count), obj.location));
+        const size_t first_map = out.textured_triangles.size();
+        std::vector<int32_t> patch_of(mapped->size(), -1);
+        for (size_t k = 0; k < mapped->size(); ++k) {
+          const TexturedTriangle& t = (*mapped)[k];
+          const Vec3 p0 = mesh->positions[mesh->indices[3 * t.face]];
+          const Vec3 p1 = mesh->positions[mesh->indices[3 * t.face + 1]];
+          const Vec3 p2 = mesh->positions[mesh->indices[3 * t.face + 2]];
+          out.textured_triangles.push_back(t);
+          const size_t before = out.nodes.size();
+          add_patch({p0, p1, p2, p2}, true, obj.texture, Rgb(), Rgb(), Rgb(), TileRef(),
+                    int32_t(out.textured_triangles.size() - 1));
+          if (out.nodes.size() > before) patch_of[k] = int32_t(before);
+        }
+        // Neighbours as patch ids, for virtual ray tracing's walk across triangles.
+        for (size_t k = first_map; k < out.textured_triangles.size(); ++k)
+          for (int32_t& nb : out.textured_triangles[k].neighbour)
+            if (nb >= 0) nb = patch_of[size_t(nb)];
+        mark();
+        continue;
+      }
       LOOM_RETURN_IF_ERROR(plan(mesh->triangle_count(), 1, obj.location));
       for (size_t t = 0; t < mesh->triangle_count(); ++t) {
         Rgb albedo, transmittance, emission;
@@ -216,6 +259,7 @@ Result<InitialPatches> make_initial_patches(const Scene& scene, const RadiosityO
             if (j + 1 < obj.repeat_n) nb[3] = int32_t(first) + (j + 1) * obj.repeat_m + i;
           }
       }
+      mark();
       continue;
     }
     if (obj.material < 0 || size_t(obj.material) >= scene.materials.size())
@@ -238,6 +282,9 @@ Result<std::shared_ptr<const PatchScene>> PatchScene::build(InitialPatches& patc
   scene->neighbours_ = std::move(patches.neighbours);
   scene->tile_maps_ = std::move(patches.tile_maps);
   scene->tiles_ = std::move(patches.tiles);
+  scene->textured_triangles_ = std::move(patches.textured_triangles);
+  scene->triangle_map_ = std::move(patches.triangle_map);
+  scene->effects_off_ = std::move(patches.effects_off);
   scene->patches_.reserve(patch_count);
   for (size_t p = 0; p < patch_count; ++p) {
     const RadiosityNode& n = nodes[p];
@@ -295,13 +342,16 @@ float PatchScene::transparency_at(uint32_t patch, Vec2 uv, Vec3 toward_light) co
   const Record& n = patches_[patch];
   const Vec3 bitangent = cross(n.normal, n.tangent);
   const Vec3 local{dot(toward_light, n.tangent), dot(toward_light, bitangent), dot(toward_light, n.normal)};
-  return textures_->list[size_t(n.texture)]->transparency_at(uv.x, uv.y, local);
+  const Vec2 cell = tile_uv(patch, uv);
+  return textures_->list[size_t(n.texture)]->transparency_at(cell.x, cell.y, local);
 }
 
 size_t PatchScene::memory_bytes() const {
   return patches_.capacity() * sizeof(Record) + prim_patch_.capacity() * sizeof(uint32_t) +
          prim_second_.capacity() + neighbours_.capacity() * sizeof(std::array<int32_t, 4>) +
-         tile_maps_.capacity() * sizeof(TileMap) + tiles_.capacity() * sizeof(TileRef);
+         tile_maps_.capacity() * sizeof(TileMap) + tiles_.capacity() * sizeof(TileRef) +
+         textured_triangles_.capacity() * sizeof(TexturedTriangle) + triangle_map_.capacity() * sizeof(int32_t) +
+         effects_off_.capacity();
 }
 
 }  // namespace loom::render

@@ -32,6 +32,7 @@
 #include "formats/pack_cache.h"
 #include "formats/scene.h"
 #include "renderer/radiosity/hierarchy.h"
+#include "renderer/textured_mesh.h"
 #include "renderer/tile_map.h"
 
 namespace loom::render {
@@ -104,14 +105,50 @@ struct TileRef {
 
 // The initial patches, their radiance storage (2 * bins values per node, at
 // Node::offset), per textured tile its -u, +u, -v, +v tiles in its quad (-1:
-// none), and the tile maps of the textured quads with, per patch, its tile.
+// none), the tile maps of the textured quads with, per patch, its tile, and
+// the maps of textured mesh triangles (renderer/textured_mesh.h) with, per
+// patch, its map (-1: none).
 struct InitialPatches {
   std::vector<RadiosityNode> nodes;
   std::vector<Rgb> radiance;
   std::vector<std::array<int32_t, 4>> neighbours;
   std::vector<TileMap> tile_maps;
   std::vector<TileRef> tiles;
+  std::vector<TexturedTriangle> textured_triangles;
+  std::vector<int32_t> triangle_map;
+  std::vector<uint8_t> effects_off;  // per patch (empty: none): kNoSelfShadow | kNoInterreflection
 };
+
+// A textured object's switches (SceneObject::self_shadow, ::interreflection), per initial patch.
+inline constexpr uint8_t kNoSelfShadow = 1, kNoInterreflection = 2;
+
+// The texture-space point (UVs times the repeat) of a textured triangle patch
+// at (u, v) of its root: the degenerate quad's P(u, v) = p0 + u (1 - v) e1 +
+// v e2 has barycentrics u (1 - v) and v of p1 and p2.
+inline Vec2 texture_point(const TexturedTriangle& t, Vec2 root_uv) {
+  const float b1 = root_uv.x * (1 - root_uv.y), b2 = root_uv.y;
+  return {t.uv[0].x + (t.uv[1].x - t.uv[0].x) * b1 + (t.uv[2].x - t.uv[0].x) * b2,
+          t.uv[0].y + (t.uv[1].y - t.uv[0].y) * b1 + (t.uv[2].y - t.uv[0].y) * b2};
+}
+// Its inverse: the root's (u, v) of texture point `tp` (clamped to the triangle).
+inline Vec2 root_uv_of_texture_point(const TexturedTriangle& t, Vec2 tp) {
+  const float ax = t.uv[1].x - t.uv[0].x, ay = t.uv[1].y - t.uv[0].y;
+  const float bx = t.uv[2].x - t.uv[0].x, by = t.uv[2].y - t.uv[0].y;
+  const float det = ax * by - ay * bx;  // > 0: map_textured_mesh refuses the others
+  const float px = tp.x - t.uv[0].x, py = tp.y - t.uv[0].y;
+  float b1 = (px * by - py * bx) / det, b2 = (ax * py - ay * px) / det;
+  b1 = std::max(b1, 0.0f);
+  b2 = std::max(b2, 0.0f);
+  if (b1 + b2 > 1) {
+    const float s = b1 + b2;
+    b1 /= s;
+    b2 /= s;
+  }
+  const float v = std::clamp(b2, 0.0f, 1.0f);
+  return {v < 1 ? std::clamp(b1 / (1 - v), 0.0f, 1.0f) : 0.0f, v};
+}
+// The point of the unit tile (the pack's cell coordinates) a texture point lies at.
+inline Vec2 wrap_to_tile(Vec2 tp) { return {tp.x - std::floor(tp.x), tp.y - std::floor(tp.y)}; }
 
 // Makes the initial patches of `scene` (its explicit form when
 // options.explicit_form), refusing before anything is allocated a scene over
@@ -161,6 +198,29 @@ class PatchScene {
   const std::array<int32_t, 4>* neighbours(uint32_t patch) const {
     return patch < neighbours_.size() ? &neighbours_[patch] : nullptr;
   }
+  // The map of textured mesh triangle `patch`; nullptr for other patches.
+  const TexturedTriangle* textured_triangle(uint32_t patch) const {
+    if (patch >= triangle_map_.size() || triangle_map_[patch] < 0) return nullptr;
+    return &textured_triangles_[size_t(triangle_map_[patch])];
+  }
+  // The same for a patch known to be one (textured_triangle(patch) != nullptr).
+  const TexturedTriangle& mesh_triangle(uint32_t patch) const {
+    return textured_triangles_[size_t(triangle_map_[patch])];
+  }
+  // The point of the unit tile (pack cells) at (u, v) of textured patch
+  // `patch`: (u, v) itself on a tile of a quad, the wrapped texture point on a
+  // mesh triangle.
+  Vec2 tile_uv(uint32_t patch, Vec2 uv) const {
+    const TexturedTriangle* t = textured_triangle(patch);
+    return t ? wrap_to_tile(texture_point(*t, uv)) : uv;
+  }
+  // Which of virtual ray tracing's effects the object of `patch` turns off.
+  uint8_t effects_off(uint32_t patch) const { return patch < effects_off_.size() ? effects_off_[patch] : 0; }
+  // World length of one tile (one unit of texture space) on textured patch `patch`.
+  float tile_size(uint32_t patch) const {
+    const TexturedTriangle* t = textured_triangle(patch);
+    return t ? t->tile_size : TileMap::tile_size_of(patches_[patch].corners);
+  }
   // The tile map of textured tile `patch` and its tile (i, j); nullptr for
   // other patches.
   const TileMap* tile_map(uint32_t patch, int& i, int& j) const {
@@ -187,6 +247,9 @@ class PatchScene {
   std::vector<std::array<int32_t, 4>> neighbours_;
   std::vector<TileMap> tile_maps_;
   std::vector<TileRef> tiles_;
+  std::vector<TexturedTriangle> textured_triangles_;
+  std::vector<int32_t> triangle_map_;
+  std::vector<uint8_t> effects_off_;
   float scale_ = 1;
 };
 

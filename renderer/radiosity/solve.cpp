@@ -77,25 +77,52 @@ void RadiositySolver::shade(uint32_t n, const Rgb* h) {
   }
   const RadiosityTexture& tx = *texture_of(node);
   const size_t count = size_t(tx.count);
-  const int level = std::min(node.depth, tx.levels - 1);
-  const size_t cell = tx.cell(level, node.u0 + 0.5f * node.size, node.v0 + 0.5f * node.size);
+  // The pack cells the leaf covers, with their shares of its area: on a tile
+  // of a quad, its own cell of level = depth; on a mesh triangle, whose cells
+  // do not follow the pack's, the level whose cells are as large as the
+  // leaf's texture-space extent, and the cells under its four quadrants
+  // (each cell once, with the sum of its quadrants' shares).
+  int level = std::min(node.depth, tx.levels - 1);
+  std::array<size_t, 4> cells{};
+  std::array<float, 4> share{};
+  int used = 0;
+  if (const TexturedTriangle* t = scene_.textured_triangle(node.root)) {
+    const float extent = std::sqrt(node.area) / t->tile_size;
+    level = std::clamp(int(std::floor(std::log2(1.0f / std::max(extent, 1e-6f)))), 0, tx.levels - 1);
+    for (int q = 0; q < 4; ++q) {
+      const Quadrant qd = quadrant_of(node, q);
+      const Vec2 c = wrap_to_tile(texture_point(*t, {qd.u, qd.v}));
+      const size_t cell = tx.cell(level, c.x, c.y);
+      int k = 0;
+      while (k < used && cells[size_t(k)] != cell) ++k;
+      if (k == used) cells[size_t(used++)] = cell;
+      share[size_t(k)] += qd.weight;
+    }
+  } else {
+    cells[0] = tx.cell(level, node.u0 + 0.5f * node.size, node.v0 + 0.5f * node.size);
+    share[0] = 1;
+    used = 1;
+  }
   std::fill(out, out + 2 * count, Rgb());
-  for (int s = 0; s < 2; ++s) {
-    const float* brdf = tx.brdf[size_t(s)][size_t(level)] + cell * count * count * 3;
-    const float* btdf = tx.btdf[size_t(s)][size_t(level)] + cell * count * count * 3;
-    Rgb* same = out + size_t(s) * count;
-    Rgb* other = out + size_t(1 - s) * count;
-    for (size_t i = 0; i < count; ++i) {
-      const Rgb e = h[size_t(s) * count + i];
-      if (e.is_black()) continue;
-      const float* fr = brdf + i * count * 3;
-      const float* ft = btdf + i * count * 3;
-      for (size_t o = 0; o < count; ++o) {
-        same[o] += Rgb(e.r * fr[3 * o], e.g * fr[3 * o + 1], e.b * fr[3 * o + 2]);
-        other[o] += Rgb(e.r * ft[3 * o], e.g * ft[3 * o + 1], e.b * ft[3 * o + 2]);
+  for (int k = 0; k < used; ++k)
+    for (int s = 0; s < 2; ++s) {
+      const size_t cell = cells[size_t(k)];
+      const float w = share[size_t(k)];
+      const float* brdf = tx.brdf[size_t(s)][size_t(level)] + cell * count * count * 3;
+      const float* btdf = tx.btdf[size_t(s)][size_t(level)] + cell * count * count * 3;
+      Rgb* same = out + size_t(s) * count;
+      Rgb* other = out + size_t(1 - s) * count;
+      for (size_t i = 0; i < count; ++i) {
+        const Rgb e = h[size_t(s) * count + i] * w;
+        if (e.is_black()) continue;
+        const float* fr = brdf + i * count * 3;
+        const float* ft = btdf + i * count * 3;
+        for (size_t o = 0; o < count; ++o) {
+          same[o] += Rgb(e.r * fr[3 * o], e.g * fr[3 * o + 1], e.b * fr[3 * o + 2]);
+          other[o] += Rgb(e.r * ft[3 * o], e.g * ft[3 * o + 1], e.b * ft[3 * o + 2]);
+        }
       }
     }
-  }
 }
 
 std::array<Rgb, 2> RadiositySolver::exitance_of(uint32_t n) const {

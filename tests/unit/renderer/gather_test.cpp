@@ -31,7 +31,13 @@
 #include "renderer/path_tracer.h"
 #include "renderer/radiosity/radiosity.h"
 #include "renderer/render_scene.h"
+#include "tests/unit/renderer/render_checks.h"
 #include "tests/unit/renderer/test_scenes.h"
+
+// The shared image checks (render_checks.h), in every block of this file.
+namespace loom::render {
+using namespace test::checks;  // NOLINT(google-build-using-namespace)
+}  // namespace loom::render
 
 namespace loom::render {
 namespace {
@@ -134,91 +140,6 @@ RadiositySolution solve_or_die(const Scene& scene, double eps, int max_depth = 6
   return test::solve_or_die(scene, o);
 }
 
-GatherOptions gather_options(int spp) {
-  GatherOptions o;
-  o.spp = spp;
-  o.progress = false;
-  return o;
-}
-
-struct Gathered {
-  Image image;
-  Stats stats;
-};
-
-Gathered gather(const Scene& scene, const RadiositySolution& sol, const GatherOptions& o) {
-  Gathered g;
-  auto image = render_gather(scene, sol, o, g.stats);
-  EXPECT_TRUE(image.is_ok()) << image.message();
-  if (image.is_ok()) g.image = std::move(image).value();
-  return g;
-}
-
-// A number in the stats, or -1 when the key is missing.
-double stat(const Stats& stats, const std::string& key) {
-  const nlohmann::json::json_pointer ptr("/" + key);
-  if (!stats.json().contains(ptr)) return -1;
-  return stats.json().at(ptr).get<double>();
-}
-
-struct Traced {
-  Image image, variance;
-};
-
-Traced path_trace(const Scene& scene, int spp, uint64_t seed) {
-  Traced t;
-  auto rs = RenderScene::build(scene);
-  EXPECT_TRUE(rs.is_ok()) << rs.message();
-  if (!rs.is_ok()) return t;
-  PathTracerOptions o;
-  o.spp = spp;
-  o.seed = seed;
-  o.progress = false;
-  o.variance_out = &t.variance;
-  Stats stats;
-  auto image = render_path(*rs, scene.camera, o, stats);
-  EXPECT_TRUE(image.is_ok()) << image.message();
-  if (image.is_ok()) t.image = std::move(image).value();
-  return t;
-}
-
-// Pixels with a non-finite or negative channel.
-int bad_pixels(const Image& image) {
-  int bad = 0;
-  for (const Rgb& c : image.pixels())
-    if (!is_finite(c) || c.r < 0 || c.g < 0 || c.b < 0) ++bad;
-  return bad;
-}
-
-// The mean over pixel-channels of var_r / (r^2 + eps): what the reference's own
-// noise adds to the expected relative MSE of an image against it.
-double reference_noise(const Traced& ref) {
-  double sum = 0;
-  const size_t n = ref.image.pixels().size();
-  for (size_t i = 0; i < n; ++i)
-    for (int c = 0; c < 3; ++c) {
-      const double r = double(ref.image.pixels()[i][c]);
-      sum += double(ref.variance.pixels()[i][c]) / (r * r + kRelErrorEpsilon);
-    }
-  return sum / double(3 * n);
-}
-
-double rel_mse(const Image& ref, const Image& test) {
-  auto c = compare_images(ref, test);
-  EXPECT_TRUE(c.is_ok()) << c.message();
-  return c.is_ok() ? c->rel_mse : 1e30;
-}
-
-double luminance(const Rgb& c) { return (double(c.r) + double(c.g) + double(c.b)) / 3.0; }
-
-double mean_luminance(const Image& image, int x0, int y0, int x1, int y1) {
-  double s = 0;
-  for (int y = y0; y < y1; ++y)
-    for (int x = x0; x < x1; ++x) s += luminance(image.at(x, y));
-  return s / double((x1 - x0) * (y1 - y0));
-}
-
-double image_mean(const Image& image) { return mean_luminance(image, 0, 0, image.width(), image.height()); }
 
 // ---------------------------------------------------------------------------
 // Scenes.
