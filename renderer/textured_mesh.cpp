@@ -5,7 +5,6 @@
 #include <cmath>
 #include <limits>
 #include <map>
-#include <tuple>
 #include <utility>
 
 #include <fmt/format.h>
@@ -80,15 +79,47 @@ Result<std::vector<TexturedTriangle>> map_textured_mesh(const Mesh& mesh, int re
   }
   if (out.empty()) return error("{}: no triangle of the mesh has an area", file);
   // Neighbours: triangles sharing an edge, matched by their corners'
-  // positions (not indices: a mesh may repeat a vertex along a UV seam).
-  using Key = std::array<float, 6>;
+  // positions (not indices: a mesh may repeat a vertex along a UV seam, and
+  // a seam's two copies may differ by rounding), welded within a millionth of
+  // the mesh's size on a hash grid of cells that wide.
+  Vec3 lo = mesh.positions.empty() ? Vec3() : mesh.positions[0], hi = lo;
+  for (const Vec3& p : mesh.positions) {
+    lo = min(lo, p);
+    hi = max(hi, p);
+  }
+  const float weld = std::max(1e-6f * length(hi - lo), 1e-30f);
+  using Cell = std::array<int64_t, 3>;
+  std::map<Cell, std::vector<uint32_t>> grid;  // cell -> welded vertices (indices of `welded`)
+  std::vector<Vec3> welded;
+  std::vector<uint32_t> weld_of(mesh.positions.size());
+  for (size_t v = 0; v < mesh.positions.size(); ++v) {
+    const Vec3 p = mesh.positions[v];
+    const Cell c = {int64_t(std::floor((p.x - lo.x) / weld)), int64_t(std::floor((p.y - lo.y) / weld)),
+                    int64_t(std::floor((p.z - lo.z) / weld))};
+    uint32_t found = uint32_t(welded.size());
+    for (int64_t dx = -1; dx <= 1 && found == welded.size(); ++dx)
+      for (int64_t dy = -1; dy <= 1 && found == welded.size(); ++dy)
+        for (int64_t dz = -1; dz <= 1 && found == welded.size(); ++dz) {
+          const auto it = grid.find({c[0] + dx, c[1] + dy, c[2] + dz});
+          if (it == grid.end()) continue;
+          for (uint32_t w : it->second)
+            if (length(welded[w] - p) <= weld) {
+              found = w;
+              break;
+            }
+        }
+    if (found == welded.size()) {
+      welded.push_back(p);
+      grid[c].push_back(found);
+    }
+    weld_of[v] = found;
+  }
   const auto key = [&](uint32_t f, int e) {
-    Vec3 a = mesh.positions[mesh.indices[3 * f + uint32_t(e)]];
-    Vec3 b = mesh.positions[mesh.indices[3 * f + uint32_t((e + 1) % 3)]];
-    if (std::tie(b.x, b.y, b.z) < std::tie(a.x, a.y, a.z)) std::swap(a, b);
-    return Key{a.x, a.y, a.z, b.x, b.y, b.z};
+    const uint32_t a = weld_of[mesh.indices[3 * f + uint32_t(e)]];
+    const uint32_t b = weld_of[mesh.indices[3 * f + uint32_t((e + 1) % 3)]];
+    return std::pair<uint32_t, uint32_t>(std::min(a, b), std::max(a, b));
   };
-  std::map<Key, std::vector<std::pair<int32_t, int>>> users;
+  std::map<std::pair<uint32_t, uint32_t>, std::vector<std::pair<int32_t, int>>> users;
   for (size_t k = 0; k < out.size(); ++k)
     for (int e = 0; e < 3; ++e) users[key(out[k].face, e)].emplace_back(int32_t(k), e);
   for (const auto& [edge, list] : users)

@@ -101,6 +101,7 @@ MeshWalk walk_mesh(const PatchScene& scene, uint32_t patch, const PeriodicTracer
   MeshWalk out;
   out.patch = patch;
   int came_through = -1;
+  const float pad = slab_pad(micro);
   for (int step = 0; step < kMaxWalkSteps; ++step) {
     const TexturedTriangle& t = scene.mesh_triangle(out.patch);
     const Vec3 x = p + w * out.distance;
@@ -109,6 +110,11 @@ MeshWalk walk_mesh(const PatchScene& scene, uint32_t patch, const PeriodicTracer
     const float rate = length(d);
     if (!(rate > 0)) return out;
     d = d / rate;
+    // Where the line leaves this triangle's slab on the face it heads for.
+    if (d.z != 0) {
+      const float face = d.z < 0 ? micro.z_min() - pad : micro.z_max() + pad;
+      out.beyond = std::max(out.beyond, out.distance + std::max((face - a.z) / d.z, 0.0f) / rate);
+    }
     int edge = -1;
     const float to_side = t.distance_to_side(a, d, edge, came_through);
     const PeriodicHit h = visibility_only ? PeriodicHit{} : micro.trace(a, d, to_side);
@@ -189,7 +195,12 @@ VirtualHit trace_virtual(const TriangleSlab& slab, const PeriodicTracer& micro, 
   out.queries = walk.queries;
   out.end = walk.end;
   out.through = walk.end == TraceEnd::kExitFront || walk.end == TraceEnd::kExitBack || walk.end == TraceEnd::kExitSide;
-  out.t = span.t_entry + walk.distance / scale;
+  // Through a face: on past the slab of every triangle the walk crossed, so
+  // that the ray going on in the scene does not meet one of their base
+  // triangles again and trace its micro-geometry twice (over a fold, a point
+  // below one triangle's slab may still be inside its neighbour's).
+  const bool face = walk.end == TraceEnd::kExitFront || walk.end == TraceEnd::kExitBack;
+  out.t = span.t_entry + (face ? std::max(walk.distance, walk.beyond) : walk.distance) / scale;
   out.patch = walk.patch;
   if (walk.end != TraceEnd::kHit) return out;
   const TriangleSlab at = slab.at(walk.patch);

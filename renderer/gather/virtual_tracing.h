@@ -84,6 +84,10 @@ struct MeshWalk {
   PeriodicHit hit;        // kHit: in that triangle's texture space (point unwrapped below)
   Vec3 texture_point;     // kHit: unwrapped, that triangle's texture space
   float distance = 0;     // world distance travelled
+  // World distance at which the line has left the slab of every triangle it
+  // crossed, on the face it headed for in each (the ray goes on from there
+  // after a face exit).
+  float beyond = 0;
   uint32_t queries = 0;
 };
 MeshWalk walk_mesh(const PatchScene& scene, uint32_t patch, const PeriodicTracer& micro, Vec3 p, Vec3 w,

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -19,6 +20,10 @@
 #include "formats/micro_geometry.h"
 #include "formats/pack_cache.h"
 #include "renderer/explicit_scene.h"
+#include "renderer/gather/virtual_tracing.h"
+#include "renderer/radiosity/patch_scene.h"
+#include "renderer/radiosity/radiosity.h"
+#include "common/periodic_tracer.h"
 #include "tests/unit/cli_support.h"
 #include "tests/unit/renderer/test_scenes.h"
 
@@ -82,11 +87,15 @@ class TexturedMeshScene : public ::testing::Test {
     dir_ = new fs::path(fs::path(::testing::TempDir()) / fmt::format("loom_textured_mesh_{}", ::getpid()));
     fs::create_directories(*dir_);
     std::string log;
-    pack_ok_ = test::run_bake(loom::test::kBakeProgram, fs::path(LOOM_SOURCE_DIR) / "assets" / "samples" / "brick.obj",
-                              *dir_ / "brick.btfpack",
-                              "--levels 1 --bins 2 --samples 8 --max-replicas 2 --min-replicas 2 --microfacets 64 "
-                              "--shadow-rays 1 --form-factor-rays 1 --seed 1 --threads 2 -q",
-                              &log) == 0;
+    for (const char* name : {"brick", "wicker"}) {
+      pack_ok_ = test::run_bake(loom::test::kBakeProgram,
+                                fs::path(LOOM_SOURCE_DIR) / "assets" / "samples" / (std::string(name) + ".obj"),
+                                *dir_ / (std::string(name) + ".btfpack"),
+                                "--levels 1 --bins 2 --samples 8 --max-replicas 2 --min-replicas 2 --microfacets 64 "
+                                "--shadow-rays 1 --form-factor-rays 1 --seed 1 --threads 2 -q",
+                                &log) == 0;
+      if (!pack_ok_) break;
+    }
     if (!pack_ok_) std::fprintf(stderr, "%s\n", log.c_str());
     loom::test::write_text(*dir_ / "flat.obj", kFlatObj);
   }
@@ -96,17 +105,17 @@ class TexturedMeshScene : public ::testing::Test {
   }
   // The wall of the lit-wall tests, as a quad or as the mesh `file` textured
   // with the brick at `repeat`.
-  static std::string scene(const std::string& object) {
+  static std::string scene(const std::string& object, const std::string& pack = "brick") {
     return fmt::format(R"({{
       "camera": {{"eye": [0, -0.2, 1.2], "look_at": [0, 0, 0], "up": [0, 1, 0], "fov_y_deg": 50, "width": 48, "height": 36}},
       "materials": {{"lamp": {{"albedo": [0, 0, 0], "emission": [20, 20, 20]}}}},
       "textures": {{"t": {{"pack": "{}"}}}},
       "objects": [{}, {{"type": "quad", "material": "lamp", "vertices": [[-0.15, 1.5, 1.3], [-0.15, 1.2, 1.6], [0.15, 1.2, 1.6], [0.15, 1.5, 1.3]]}}]
     }})",
-                       (*dir_ / "brick.btfpack").string(), object);
+                       (*dir_ / (pack + ".btfpack")).string(), object);
   }
-  static Scene load(const std::string& object) {
-    auto s = parse_scene(scene(object), (*dir_ / "scene.json").string(), *dir_);
+  static Scene load(const std::string& object, const std::string& pack = "brick") {
+    auto s = parse_scene(scene(object, pack), (*dir_ / "scene.json").string(), *dir_);
     EXPECT_TRUE(s) << s.message();
     return s ? std::move(s).value() : Scene{};
   }
@@ -196,6 +205,132 @@ TEST_F(TexturedMeshScene, HugeTextureCoordinatesAreRefusedBySize) {
   auto b = build_explicit_mesh(load(R"({"type": "mesh", "file": "huge.obj", "texture": "t"})"));
   ASSERT_FALSE(b);
   EXPECT_NE(b.message().find("/objects/0: the explicit form could have up to"), std::string::npos) << b.message();
+}
+
+// A cylinder of `segments` sides (radius r, height h, about the y axis from
+// y = 0) as an OBJ with texture coordinates (u around, v up, fronts outward),
+// as tools/samples/make_uv_mesh.py writes it.
+std::string cylinder_obj(int segments, float r, float h) {
+  std::string obj;
+  for (int j = 0; j <= 1; ++j)
+    for (int i = 0; i <= segments; ++i) {
+      const float a = -2 * kPi * float(i) / float(segments);
+      obj += fmt::format("v {:.9g} {:.9g} {:.9g}\nvt {:.9g} {}\n", r * std::cos(a), h * float(j), r * std::sin(a),
+                         float(i) / float(segments), j);
+    }
+  for (int i = 0; i < segments; ++i) {
+    const int a = i + 1, b = i + 2, c = segments + 3 + i, d = segments + 2 + i;
+    obj += fmt::format("f {0}/{0} {1}/{1} {2}/{2}\nf {0}/{0} {2}/{2} {3}/{3}\n", a, b, c, d);
+  }
+  return obj;
+}
+
+// Ray parameter where a ray from inside the annulus r_in <= |xz| <= r_out
+// leaves it (infinite if it never does).
+float leave_annulus(const Ray& ray, float r_in, float r_out) {
+  const float ox = ray.origin.x, oz = ray.origin.z, dx = ray.dir.x, dz = ray.dir.z;
+  const float a = dx * dx + dz * dz, b = 2 * (ox * dx + oz * dz);
+  if (!(a > 0)) return std::numeric_limits<float>::infinity();
+  float best = std::numeric_limits<float>::infinity();
+  for (const float r : {r_in, r_out}) {
+    const float c = ox * ox + oz * oz - r * r, disc = b * b - 4 * a * c;
+    if (disc < 0) continue;
+    for (const float t : {(-b - std::sqrt(disc)) / (2 * a), (-b + std::sqrt(disc)) / (2 * a)})
+      if (t > 1e-6f) best = std::min(best, t);
+  }
+  return best;
+}
+
+// Proves virtual ray tracing over a curved mesh meets the micro-geometry its
+// explicit form lays, walking across triangles: a 16-sided cylinder (22.5
+// degrees between neighbouring triangles, the map's frame jumping by as much),
+// rays from all around it at random against the explicit form's first hit,
+// then occlusion rays from the hits, in random directions on the side they
+// were seen from, against the explicit form out to where they leave the
+// cylinder's shell. Measured: 99.4% of the hits and 98.6% of the occlusion
+// rays agree. Before the walk (each triangle's map extended over its plane)
+// the occlusion rays agreed 94.1% (every disagreement a ray the plane
+// shadowed and the cylinder, falling away, did not); with the tiling cut at
+// each triangle's sides 91.2%.
+TEST_F(TexturedMeshScene, VirtualRaysOverACurvedMeshMeetItsExplicitForm) {
+  ASSERT_TRUE(pack_ok_);
+  constexpr int kSegments = 16;
+  constexpr float kR = 0.5f, kH = 1.5f;
+  loom::test::write_text(*dir_ / "cylinder.obj", cylinder_obj(kSegments, kR, kH));
+  for (const char* sample : {"brick", "wicker"}) {
+  SCOPED_TRACE(sample);
+  const Scene scene = load(R"({"type": "mesh", "file": "cylinder.obj", "texture": "t", "repeat": [16, 8]})", sample);
+  auto textures = open_radiosity_textures(scene, false);
+  ASSERT_TRUE(textures) << textures.message();
+  RadiosityOptions options;
+  auto patches = make_initial_patches(scene, options, **textures, "cylinder");
+  ASSERT_TRUE(patches) << patches.message();
+  auto patch_scene = PatchScene::build(*patches, *textures);
+  ASSERT_TRUE(patch_scene) << patch_scene.message();
+  const PatchScene& ps = **patch_scene;
+  const PackReader& pack = *(*textures)->list[0]->pack;
+  auto micro_mesh = read_micro_geometry(pack);
+  ASSERT_TRUE(micro_mesh) << micro_mesh.message();
+  auto micro = PeriodicTracer::build(micro_mesh->positions, micro_mesh->indices, pack.header().z_min,
+                                     pack.header().z_max);
+  ASSERT_TRUE(micro) << micro.message();
+  auto explicit_mesh = build_explicit_mesh(scene);
+  ASSERT_TRUE(explicit_mesh) << explicit_mesh.message();
+  auto device = RayDevice::create();
+  ASSERT_TRUE(device) << device.message();
+  RayScene explicit_rays(*device);
+  ASSERT_TRUE(explicit_rays.add_triangles(explicit_mesh->positions, explicit_mesh->indices));
+  ASSERT_TRUE(explicit_rays.commit());
+  // The shell the micro-geometry fills: from the facets' inner radius plus
+  // z_min tiles to the corners' radius plus z_max tiles (a tile 2 pi r / 16 wide).
+  const float tile = 2 * kPi * kR / 16;
+  const float r_in = kR * std::cos(kPi / kSegments) + std::min(pack.header().z_min, 0.0f) * tile - 1e-3f;
+  const float r_out = kR + pack.header().z_max * tile + 1e-3f;
+  Rng rng(11);
+  int hits = 0, hits_agree = 0, shadow = 0, shadow_agree = 0;
+  for (int k = 0; k < 3000; ++k) {
+    const float az = 2 * kPi * rng.uniform(), y = 0.3f + 0.9f * rng.uniform();
+    const float target_az = az + (rng.uniform() - 0.5f) * 2.0f, target_y = 0.3f + 0.9f * rng.uniform();
+    Ray ray;
+    ray.origin = Vec3(3 * std::cos(az), y, 3 * std::sin(az));
+    ray.dir = normalize(Vec3(kR * std::cos(target_az), target_y, kR * std::sin(target_az)) - ray.origin);
+    const Hit base = ps.rays().intersect(ray);
+    if (!base.valid()) continue;
+    const uint32_t patch = ps.patch_of(base);
+    ASSERT_NE(ps.textured_triangle(patch), nullptr);
+    const Hit truth = explicit_rays.intersect(ray);
+    if (!truth.valid() || leave_annulus(Ray{ray.origin + ray.dir * truth.t, ray.dir, 0, 1}, r_in, r_out) < 0) continue;
+    const Vec3 p = ray.origin + ray.dir * truth.t;
+    // Through a hole, beyond the shell (on the cylinder's far side, say).
+    if (std::hypot(p.x, p.z) > r_out || std::hypot(p.x, p.z) < r_in || truth.t > base.t + 0.1f) continue;
+    ++hits;
+    const VirtualHit v = trace_virtual(TriangleSlab{ps, patch}, *micro, ray);
+    if (v.end != TraceEnd::kHit || std::fabs(v.t - truth.t) > 1e-3f) continue;
+    ++hits_agree;
+    // An occlusion ray from the hit, on the side it was seen from.
+    Vec3 n = normalize(truth.ng);
+    if (dot(n, ray.dir) > 0) n = -n;
+    // Grazing, where the walk matters: 0 to 30 degrees above the micro-surface.
+    const Frame frame = Frame::from_normal(n);
+    const float phi = 2 * kPi * rng.uniform(), elevation = kPi / 6 * rng.uniform();
+    const Vec3 w = frame.s * (std::cos(elevation) * std::cos(phi)) + frame.t * (std::cos(elevation) * std::sin(phi)) +
+                   n * std::sin(elevation);
+    const Vec3 from = p + n * 1e-4f;
+    Ray occ{from, w, 0, 0};
+    occ.tmax = leave_annulus(occ, r_in, r_out);
+    if (!std::isfinite(occ.tmax)) continue;
+    ++shadow;
+    const bool blocked = explicit_rays.occluded(occ);
+    const MeshWalk walk = walk_mesh(ps, v.patch, *micro, from, w, true);
+    const bool walk_blocked = walk.end == TraceEnd::kHit || walk.end == TraceEnd::kLost;
+    if (blocked == walk_blocked) ++shadow_agree;
+  }
+  std::printf("curved %s mesh: %d of %d hits at the explicit form's distance, %d of %d occlusion rays agree\n",
+              sample, hits_agree, hits, shadow_agree, shadow);
+  EXPECT_GT(hits, 1000);
+  EXPECT_GT(double(hits_agree), 0.98 * hits);
+  EXPECT_GT(double(shadow_agree), 0.97 * shadow);
+  }
 }
 
 // Proves the methods that cannot take a textured mesh yet say so and write nothing.
