@@ -195,6 +195,7 @@ Status scan_obj(const fs::path& path, std::string_view text, const fs::path& fol
   const std::string file = path.string();
   int64_t max_index = 0;  // largest positive (1-based) face index and its line
   size_t max_index_line = 0;
+  size_t texcoords = 0;
   LOOM_RETURN_IF_ERROR(for_each_line(text, [&](std::string_view line, size_t line_number) -> Status {
     while (!line.empty() && is_blank(line.front())) line.remove_prefix(1);
     if (line.size() >= 2 && line[0] == 'v' && is_blank(line[1])) {
@@ -220,6 +221,23 @@ Status scan_obj(const fs::path& path, std::string_view text, const fs::path& fol
                        vertex, quoted(word), kMaxMeshCoordinate);
       }
       scan->positions.emplace_back(xyz[0], xyz[1], xyz[2]);
+      return Status::ok();
+    }
+    if (line.size() >= 3 && line[0] == 'v' && line[1] == 't' && is_blank(line[2])) {
+      // Texture coordinates: u and v finite numbers (tinyobjloader would read
+      // "nan" or "1e99" as something else without a word).
+      ++texcoords;
+      std::string_view rest = line.substr(3);
+      for (int k = 0; k < 2; ++k) {
+        const std::string_view word = next_word(rest);
+        if (word.empty())
+          return error("{}: line {}: texture coordinate {} has fewer than 2 values", file, line_number, texcoords);
+        double value = 0;
+        float c = 0;
+        if (!parse_real(word, &value) || !to_float(value, &c))
+          return error("{}: line {}: texture coordinate {} has a value {} that is not a finite number", file,
+                       line_number, texcoords, quoted(word));
+      }
       return Status::ok();
     }
     if (line.size() >= 2 && line[0] == 'f' && is_blank(line[1])) {

@@ -243,15 +243,17 @@ float leave_annulus(const Ray& ray, float r_in, float r_out) {
 
 // Proves virtual ray tracing over a curved mesh meets the micro-geometry its
 // explicit form lays, walking across triangles: a 16-sided cylinder (22.5
-// degrees between neighbouring triangles, the map's frame jumping by as much),
-// rays from all around it at random against the explicit form's first hit,
-// then occlusion rays from the hits, in random directions on the side they
-// were seen from, against the explicit form out to where they leave the
-// cylinder's shell. Measured: 99.4% of the hits and 98.6% of the occlusion
-// rays agree. Before the walk (each triangle's map extended over its plane)
-// the occlusion rays agreed 94.1% (every disagreement a ray the plane
-// shadowed and the cylinder, falling away, did not); with the tiling cut at
-// each triangle's sides 91.2%.
+// degrees between neighbouring triangles, the map's frame jumping by as much,
+// its UV seam's two copies of each vertex apart by rounding), rays from all
+// around it at random against the explicit form's first hit, then occlusion
+// rays from the hits at grazing angles on the side they were seen from,
+// against the explicit form out to where they leave the cylinder's shell;
+// and a ray through a hole must go on past the near wall (not meet its base
+// triangles again). Measured: brick 100% / 100%, wicker 98.8% of the hits and
+// 99.2% of the occlusion rays agree (the rest in the wedges where
+// neighbouring triangles' prisms open apart, docs/design.md §2.6). Before the
+// continuation past every crossed slab, 173 of 239 wicker rays through holes
+// met the near wall again and traced it twice (its cylinder gathered 9% dark).
 TEST_F(TexturedMeshScene, VirtualRaysOverACurvedMeshMeetItsExplicitForm) {
   ASSERT_TRUE(pack_ok_);
   constexpr int kSegments = 16;
@@ -287,7 +289,7 @@ TEST_F(TexturedMeshScene, VirtualRaysOverACurvedMeshMeetItsExplicitForm) {
   const float r_in = kR * std::cos(kPi / kSegments) + std::min(pack.header().z_min, 0.0f) * tile - 1e-3f;
   const float r_out = kR + pack.header().z_max * tile + 1e-3f;
   Rng rng(11);
-  int hits = 0, hits_agree = 0, shadow = 0, shadow_agree = 0;
+  int hits = 0, hits_agree = 0, shadow = 0, shadow_agree = 0, through = 0, twice = 0;
   for (int k = 0; k < 3000; ++k) {
     const float az = 2 * kPi * rng.uniform(), y = 0.3f + 0.9f * rng.uniform();
     const float target_az = az + (rng.uniform() - 0.5f) * 2.0f, target_y = 0.3f + 0.9f * rng.uniform();
@@ -299,12 +301,21 @@ TEST_F(TexturedMeshScene, VirtualRaysOverACurvedMeshMeetItsExplicitForm) {
     const uint32_t patch = ps.patch_of(base);
     ASSERT_NE(ps.textured_triangle(patch), nullptr);
     const Hit truth = explicit_rays.intersect(ray);
-    if (!truth.valid() || leave_annulus(Ray{ray.origin + ray.dir * truth.t, ray.dir, 0, 1}, r_in, r_out) < 0) continue;
+    if (!truth.valid()) continue;
     const Vec3 p = ray.origin + ray.dir * truth.t;
-    // Through a hole, beyond the shell (on the cylinder's far side, say).
+    // Hits through a hole, beyond the shell (on the cylinder's far side, say), are not compared.
+    const VirtualHit v = trace_virtual(TriangleSlab{ps, patch}, *micro, ray);
+    if (v.end == TraceEnd::kExitBack) {
+      // Through a hole: the ray goes on from v.t and must not meet the near
+      // wall's base triangles again (their micro-geometry traced twice).
+      ++through;
+      Ray next = ray;
+      next.tmin = v.t + 1e-5f;
+      const Hit again = ps.rays().intersect(next);
+      if (again.valid() && again.t < base.t + 0.1f) ++twice;
+    }
     if (std::hypot(p.x, p.z) > r_out || std::hypot(p.x, p.z) < r_in || truth.t > base.t + 0.1f) continue;
     ++hits;
-    const VirtualHit v = trace_virtual(TriangleSlab{ps, patch}, *micro, ray);
     if (v.end != TraceEnd::kHit || std::fabs(v.t - truth.t) > 1e-3f) continue;
     ++hits_agree;
     // An occlusion ray from the hit, on the side it was seen from.
@@ -325,27 +336,57 @@ TEST_F(TexturedMeshScene, VirtualRaysOverACurvedMeshMeetItsExplicitForm) {
     const bool walk_blocked = walk.end == TraceEnd::kHit || walk.end == TraceEnd::kLost;
     if (blocked == walk_blocked) ++shadow_agree;
   }
-  std::printf("curved %s mesh: %d of %d hits at the explicit form's distance, %d of %d occlusion rays agree\n",
-              sample, hits_agree, hits, shadow_agree, shadow);
+  std::printf("curved %s mesh: %d of %d hits at the explicit form's distance, %d of %d occlusion rays agree; %d of "
+              "%d rays through holes met the near wall again\n",
+              sample, hits_agree, hits, shadow_agree, shadow, twice, through);
+  EXPECT_EQ(twice, 0);
   EXPECT_GT(hits, 1000);
   EXPECT_GT(double(hits_agree), 0.98 * hits);
-  EXPECT_GT(double(shadow_agree), 0.97 * shadow);
+  EXPECT_GT(double(shadow_agree), 0.98 * shadow);
   }
 }
 
-// Proves the methods that cannot take a textured mesh yet say so and write nothing.
-TEST_F(TexturedMeshScene, RadiosityAndGatheringRefuseATexturedMesh) {
+// Proves every method refuses every malformed textured mesh with one
+// sentence naming the scene, the object, the mesh file and the triangle, a
+// non-zero exit, and no image written.
+TEST_F(TexturedMeshScene, EveryMethodRefusesAMalformedTexturedMesh) {
   ASSERT_TRUE(pack_ok_);
-  loom::test::write_text(*dir_ / "mesh.json", scene(R"({"type": "mesh", "file": "flat.obj", "texture": "t", "repeat": [4, 4]})"));
-  for (const char* method : {"gather", "radiosity"}) {
-    const fs::path out = *dir_ / fmt::format("{}.exr", method);
-    const std::string command = fmt::format("'{}' '{}' --method {} -o '{}' -q >'{}.log' 2>&1", loom::test::kRenderProgram.string(),
-                                            (*dir_ / "mesh.json").string(), method, out.string(), out.string());
-    const int status = std::system(command.c_str());
-    EXPECT_NE(status, 0) << method;
-    const std::string log = loom::test::read_text(out.string() + ".log");
-    EXPECT_NE(log.find("a textured mesh is rendered by --method path"), std::string::npos) << log;
-    EXPECT_FALSE(fs::exists(out)) << method;
+  struct Case {
+    const char* name;
+    std::string obj;
+    const char* words;
+  };
+  const std::string square = "v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\n";
+  const std::vector<Case> cases = {
+      {"no_uvs", square + "f 1 2 3\nf 1 3 4\n", "triangle 0 has no texture coordinates"},
+      {"nan_uv", square + "vt 0 0\nvt 1 0\nvt 1 1\nvt nan 1\nf 1/1 2/2 3/3\nf 1/1 3/3 4/4\n",
+       "line 8: texture coordinate 4 has a value 'nan' that is not a finite number"},
+      {"flat_uv", square + "vt 0 0\nvt 1 0\nvt 2 0\nvt 0 1\nf 1/1 2/2 3/3\nf 1/1 3/3 4/4\n",
+       "triangle 0's texture coordinates have no area"},
+      {"mirrored", square + "vt 0 0\nvt 0 1\nvt 1 1\nvt 1 0\nf 1/1 2/2 3/3\nf 1/1 3/3 4/4\n",
+       "triangle 0's texture coordinates are mirrored"},
+      {"stretched", square + "vt 0 0\nvt 1 0\nvt 1 0.05\nvt 0 0.05\nf 1/1 2/2 3/3\nf 1/1 3/3 4/4\n",
+       "texture map is stretched"},
+  };
+  for (const Case& c : cases) {
+    const fs::path obj = *dir_ / fmt::format("{}.obj", c.name);
+    loom::test::write_text(obj, c.obj);
+    const fs::path json = *dir_ / fmt::format("{}.json", c.name);
+    loom::test::write_text(json, scene(fmt::format(R"({{"type": "mesh", "file": "{}", "texture": "t", "repeat": [4, 4]}})",
+                                                   obj.filename().string())));
+    for (const char* method : {"gather", "radiosity", "path"}) {
+      SCOPED_TRACE(fmt::format("{} by {}", c.name, method));
+      const fs::path out = *dir_ / fmt::format("{}_{}.exr", c.name, method);
+      const std::string command =
+          fmt::format("'{}' '{}' --method {} -o '{}' -q >'{}.log' 2>&1", loom::test::kRenderProgram.string(),
+                      json.string(), method, out.string(), out.string());
+      EXPECT_NE(std::system(command.c_str()), 0);
+      const std::string log = loom::test::read_text(out.string() + ".log");
+      EXPECT_NE(log.find(obj.filename().string() + ": "), std::string::npos) << log;
+      EXPECT_NE(log.find(c.words), std::string::npos) << log;
+      EXPECT_NE(log.find("/objects/0"), std::string::npos) << log;
+      EXPECT_FALSE(fs::exists(out));
+    }
   }
 }
 
