@@ -62,6 +62,7 @@ Result<std::vector<TexturedTriangle>> map_textured_mesh(const Mesh& mesh, int re
     t.origin = p0;
     t.normal = n / world_area2;
     t.tile_size = std::sqrt(world_area2 / uv_area2);
+    t.base = Vec2{std::floor(t.uv[0].x), std::floor(t.uv[0].y)};
     const Vec3 yz = cross(t.dv, t.normal), zx = cross(t.normal, t.du);
     t.inv_u = yz / dot(t.du, yz);
     t.inv_v = zx / dot(t.dv, zx);
@@ -136,7 +137,7 @@ float TexturedTriangle::distance_to_side(Vec3 p, Vec3 d, int& edge, int skip) co
   for (int e = 0; e < 3; ++e) {
     if (e == skip) continue;
     // Inside is left of the counter-clockwise edge: f(s) = cross(b - a, p + s d - a) >= 0.
-    const Vec2 a = uv[e], along = minus(uv[(e + 1) % 3], a);
+    const Vec2 a = minus(uv[e], base), along = minus(uv[(e + 1) % 3], uv[e]);
     const float f0 = cross2(along, Vec2{p.x - a.x, p.y - a.y});
     const float g = cross2(along, Vec2{d.x, d.y});
     if (!(g < 0)) continue;

@@ -47,17 +47,26 @@ struct TexturedTriangle {
   Vec3 world_from_texture(Vec3 t) const {
     return origin + du * (t.x - uv[0].x) + dv * (t.y - uv[0].y) + normal * (t.z * tile_size);
   }
-  // The inverse, over the whole plane and slab (not clamped to the triangle).
-  Vec3 texture_from_world(Vec3 p) const {
+  // Virtual ray tracing's coordinates: texture space shifted by whole tiles,
+  // by `base` = floor(uv[0]), so that they stay small near the triangle
+  // however large the repeat (an occlusion ray starts a hundred-thousandth of
+  // a tile off the micro-surface; at u = 1000 a float's step is six
+  // hundred-thousandths). The map and its inverse over the whole plane and
+  // slab (not clamped to the triangle).
+  Vec2 base;
+  Vec3 world_from_local(Vec3 t) const {
+    return origin + du * (t.x - (uv[0].x - base.x)) + dv * (t.y - (uv[0].y - base.y)) + normal * (t.z * tile_size);
+  }
+  Vec3 local_from_world(Vec3 p) const {
     const Vec3 d = p - origin;
-    return {uv[0].x + dot(inv_u, d), uv[0].y + dot(inv_v, d), dot(normal, d) / tile_size};
+    return {uv[0].x - base.x + dot(inv_u, d), uv[0].y - base.y + dot(inv_v, d), dot(normal, d) / tile_size};
   }
   // A texture-space normal in the world (unit): by the cofactor matrix of the map.
   Vec3 normal_to_world(Vec3 n) const {
     const Vec3 dz = normal * tile_size;
     return normalize(cross(dv, dz) * n.x + cross(dz, du) * n.y + cross(du, dv) * n.z);
   }
-  // How far (texture units) the line from texture point p runs along the
+  // How far (texture units) the line from local point p runs along the
   // texture-space direction d (any length: the distance is in units of it)
   // before it leaves the triangle's prism for good, and through which side
   // `edge` (of the sides it moves away from the first it crosses; 0 if it is

@@ -97,7 +97,7 @@ int entry_side(const TexturedTriangle& t, uint32_t from) {
 }  // namespace
 
 MeshWalk walk_mesh(const PatchScene& scene, uint32_t patch, const PeriodicTracer& micro, Vec3 p, Vec3 w,
-                   bool visibility_only) {
+                   bool visibility_only, const Vec3* start) {
   MeshWalk out;
   out.patch = patch;
   int came_through = -1;
@@ -105,8 +105,8 @@ MeshWalk walk_mesh(const PatchScene& scene, uint32_t patch, const PeriodicTracer
   for (int step = 0; step < kMaxWalkSteps; ++step) {
     const TexturedTriangle& t = scene.mesh_triangle(out.patch);
     const Vec3 x = p + w * out.distance;
-    const Vec3 a = t.texture_from_world(x);
-    Vec3 d = t.texture_from_world(x + w) - a;  // texture units per unit of world distance
+    const Vec3 a = step == 0 && start ? *start : t.local_from_world(x);
+    Vec3 d = t.local_from_world(x + w) - t.local_from_world(x);  // texture units per unit of world distance
     const float rate = length(d);
     if (!(rate > 0)) return out;
     d = d / rate;
@@ -155,8 +155,8 @@ uint32_t locate_on_mesh(const PatchScene& scene, uint32_t patch, Vec3 p, Vec3 w,
   for (int step = 0; step < kMaxWalkSteps; ++step) {
     const TexturedTriangle& t = scene.mesh_triangle(patch);
     const Vec3 x = p + w * travelled;
-    const Vec3 a = t.texture_from_world(x);
-    Vec3 d = t.texture_from_world(x + w) - a;
+    const Vec3 a = t.local_from_world(x);
+    Vec3 d = t.local_from_world(x + w) - a;
     d.z = 0;  // across the surface only
     const float rate = length(d);
     if (!(rate > 0)) return patch;
@@ -247,7 +247,8 @@ uint32_t Gatherer::patch_under(const QuadSlab&, uint32_t patch, Vec3 unwrapped, 
 uint32_t Gatherer::patch_under(const TriangleSlab& slab, uint32_t patch, Vec3 unwrapped, Vec2& uv) const {
   // The triangle itself, at the nearest point of it (a hit of its map's
   // extension lies just beyond a side).
-  uv = root_uv_of_texture_point(slab.tri(), {unwrapped.x, unwrapped.y});
+  const TexturedTriangle& t = slab.tri();
+  uv = root_uv_of_texture_point(t, {unwrapped.x + t.base.x, unwrapped.y + t.base.y});
   return patch;
 }
 
@@ -263,7 +264,7 @@ PeriodicTracer::Visibility slab_visibility(const QuadSlab& slab, const PeriodicT
 }
 PeriodicTracer::Visibility slab_visibility(const TriangleSlab& slab, const PeriodicTracer& micro, Vec3 from, Vec3,
                                            Vec3 wd) {
-  const MeshWalk walk = walk_mesh(slab.scene, slab.patch, micro, slab.to_world(from), wd, true);
+  const MeshWalk walk = walk_mesh(slab.scene, slab.patch, micro, slab.to_world(from), wd, true, &from);
   return {walk.end, walk.queries};
 }
 

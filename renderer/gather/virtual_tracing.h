@@ -62,8 +62,8 @@ struct TriangleSlab {
   Vec3 origin() const { return tri().origin; }
   Vec3 normal() const { return tri().normal; }
   float tile_size() const { return tri().tile_size; }
-  Vec3 to_texture(Vec3 p) const { return tri().texture_from_world(p); }
-  Vec3 to_world(Vec3 t) const { return tri().world_from_texture(t); }
+  Vec3 to_texture(Vec3 p) const { return tri().local_from_world(p); }  // TexturedTriangle's local coordinates
+  Vec3 to_world(Vec3 t) const { return tri().world_from_local(t); }
   Vec3 normal_to_world(Vec3, Vec3 n) const { return tri().normal_to_world(n); }
   TriangleSlab at(uint32_t p) const { return {scene, p}; }
 };
@@ -81,8 +81,8 @@ inline constexpr int kMaxWalkSteps = 256;
 struct MeshWalk {
   TraceEnd end = TraceEnd::kLost;
   uint32_t patch = 0;     // the triangle it ended in (the hit's frame)
-  PeriodicHit hit;        // kHit: in that triangle's texture space (point unwrapped below)
-  Vec3 texture_point;     // kHit: unwrapped, that triangle's texture space
+  PeriodicHit hit;        // kHit: in that triangle's local coordinates (point unwrapped below)
+  Vec3 texture_point;     // kHit: unwrapped, that triangle's local coordinates
   float distance = 0;     // world distance travelled
   // World distance at which the line has left the slab of every triangle it
   // crossed, on the face it headed for in each (the ray goes on from there
@@ -90,8 +90,10 @@ struct MeshWalk {
   float beyond = 0;
   uint32_t queries = 0;
 };
+// `start`, when given, is p in `patch`'s local coordinates (an occlusion ray
+// leaving a micro-surface: mapped to the world and back it could land behind it).
 MeshWalk walk_mesh(const PatchScene& scene, uint32_t patch, const PeriodicTracer& micro, Vec3 p, Vec3 w,
-                   bool visibility_only);
+                   bool visibility_only, const Vec3* start = nullptr);
 // The triangle over which world point p + w * distance lies, walking from
 // `patch` (whose prism holds p) across sides only (no micro-geometry): where
 // a ray entering the slab over a neighbour of the triangle it hits starts.

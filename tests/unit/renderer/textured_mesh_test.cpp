@@ -326,13 +326,17 @@ TEST_F(TexturedMeshScene, VirtualRaysOverACurvedMeshMeetItsExplicitForm) {
     const float phi = 2 * kPi * rng.uniform(), elevation = kPi / 6 * rng.uniform();
     const Vec3 w = frame.s * (std::cos(elevation) * std::cos(phi)) + frame.t * (std::cos(elevation) * std::sin(phi)) +
                    n * std::sin(elevation);
-    const Vec3 from = p + n * 1e-4f;
-    Ray occ{from, w, 0, 0};
+    Ray occ{p + n * 1e-4f, w, 0, 0};
     occ.tmax = leave_annulus(occ, r_in, r_out);
     if (!std::isfinite(occ.tmax)) continue;
     ++shadow;
     const bool blocked = explicit_rays.occluded(occ);
-    const MeshWalk walk = walk_mesh(ps, v.patch, *micro, from, w, true);
+    // As the gatherer starts it: off the virtual hit's micro-surface, in
+    // its triangle's local coordinates.
+    const TriangleSlab at{ps, v.patch};
+    const Vec3 d = normalize(at.to_texture(v.point + w) - at.to_texture(v.point));
+    const Vec3 start = v.tile_point + v.tile_normal * ((dot(v.tile_normal, d) >= 0 ? 1.0f : -1.0f) * micro->epsilon());
+    const MeshWalk walk = walk_mesh(ps, v.patch, *micro, at.to_world(start), w, true, &start);
     const bool walk_blocked = walk.end == TraceEnd::kHit || walk.end == TraceEnd::kLost;
     if (blocked == walk_blocked) ++shadow_agree;
   }
