@@ -24,6 +24,8 @@ front (the outward side), as Loom's textured meshes require.
             x = -w/2, y = 0, waving along z with amplitude a and k waves across;
             u across, v up, its front facing +z.
 
+Every shape may be moved by --at X Y Z (scene files place meshes as they are).
+
 Usage: tools/samples/make_uv_mesh.py torus OUT.obj [--radii R r] [--segments U V]
        tools/samples/make_uv_mesh.py cylinder OUT.obj [--radius r] [--height h] [--segments U V]
        tools/samples/make_uv_mesh.py sphere OUT.obj [--radius r] [--segments N N]
@@ -112,11 +114,11 @@ def sphere_mesh(r, n):
     return verts, uvs, faces
 
 
-def write_obj(path, verts, uvs, faces, comment):
+def write_obj(path, verts, uvs, faces, comment, at=(0.0, 0.0, 0.0)):
     with open(path, "w") as f:
         f.write(f"# {comment}\n")
         for p in verts:
-            f.write(f"v {p[0]:.9g} {p[1]:.9g} {p[2]:.9g}\n")
+            f.write(f"v {p[0] + at[0]:.9g} {p[1] + at[1]:.9g} {p[2] + at[2]:.9g}\n")
         for t in uvs:
             f.write(f"vt {t[0]:.9g} {t[1]:.9g}\n")
         for a, b, c in faces:
@@ -133,7 +135,10 @@ def main():
     p.add_argument("--width", type=float, default=2.0)
     p.add_argument("--waves", type=float, nargs=2, default=[0.08, 3.0], metavar=("a", "k"))
     p.add_argument("--segments", type=int, nargs=2, default=None, metavar=("U", "V"))
+    p.add_argument("--at", type=float, nargs=3, default=[0.0, 0.0, 0.0], metavar=("X", "Y", "Z"))
     a = p.parse_args()
+    if not all(math.isfinite(c) for c in a.at):
+        p.error("--at: expected three finite numbers")
     if a.shape == "torus":
         R, r = a.radii
         if not (0 < r < R):
@@ -156,7 +161,7 @@ def main():
             p.error("sphere: --segments N N (the same N, at least 1) and a positive --radius")
         verts, uvs, faces = sphere_mesh(r, n)
         comment = f"sphere r {r}, 6 cube faces of {n} x {n} segments, face k at u in [k/6, (k+1)/6]"
-        write_obj(a.out, verts, uvs, faces, comment)
+        write_obj(a.out, verts, uvs, faces, comment, a.at)
         print(f"make_uv_mesh: wrote {a.out}: {len(verts)} vertices, {len(faces)} triangles ({comment})")
         return
     elif a.shape == "sheet":
@@ -188,7 +193,7 @@ def main():
     if nu < 3 or nv < 1:
         p.error("--segments: at least 3 around and 1 along")
     verts, uvs, faces = grid_mesh(point, outward, nu, nv)
-    write_obj(a.out, verts, uvs, faces, comment)
+    write_obj(a.out, verts, uvs, faces, comment, a.at)
     print(f"make_uv_mesh: wrote {a.out}: {len(verts)} vertices, {len(faces)} triangles ({comment})")
 
 
