@@ -132,6 +132,12 @@ INSTANTIATE_TEST_SUITE_P(
                  {"/objects/0/repeat", "textured meshes only"}},
         BadScene{"bad repeat on a mesh", std::string("{") + kCamera + R"(, "textures": {"w": {"pack": "cube.obj"}}, "objects": [{"type": "mesh", "file": "cube.obj", "texture": "w", "repeat": [2]}]})",
                  {"/objects/0/repeat", "expected [m, n]"}},
+        BadScene{"self_shadow on plain quad", with_objects(kWhite, R"({"type": "quad", "material": "white", "self_shadow": false, "vertices": )" + q + "}"),
+                 {"/objects/0/self_shadow", "textured quads only"}},
+        BadScene{"interreflection on an untextured mesh", with_objects(kWhite, R"({"type": "mesh", "file": "cube.obj", "interreflection": false})"),
+                 {"/objects/0/interreflection", "textured meshes only"}},
+        BadScene{"self_shadow not a boolean", std::string("{") + kCamera + R"(, "textures": {"w": {"pack": "cube.obj"}}, "objects": [{"type": "mesh", "file": "cube.obj", "texture": "w", "self_shadow": 0}]})",
+                 {"/objects/0/self_shadow", "expected true or false"}},
         BadScene{"missing mesh file", with_objects(kWhite, R"({"type": "mesh", "file": "missing.obj"})"),
                  {"/objects/0/file", "no such file \"missing.obj\""}},
         BadScene{"mesh wrong format", with_objects(kWhite, R"({"type": "mesh", "file": "cube.mtl"})"),
@@ -142,6 +148,23 @@ INSTANTIATE_TEST_SUITE_P(
         if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
       return n;
     });
+
+// Proves a textured object's effect switches read back (default on).
+TEST(Scene, EffectSwitchesReadBack) {
+  const std::string text = std::string("{") + kCamera + R"(, "textures": {"w": {"pack": "cube.obj"}}, "objects": [
+      {"type": "mesh", "file": "cube.obj", "texture": "w", "self_shadow": false},
+      {"type": "mesh", "file": "cube.obj", "texture": "w", "interreflection": false},
+      {"type": "quad", "texture": "w", "vertices": )" + std::string(kQuad) + "}]}";
+  auto scene = parse_scene(text, "switches.json", kAssets);
+  ASSERT_TRUE(scene.is_ok()) << scene.message();
+  ASSERT_EQ(scene->objects.size(), 3u);
+  EXPECT_FALSE(scene->objects[0].self_shadow);
+  EXPECT_TRUE(scene->objects[0].interreflection);
+  EXPECT_TRUE(scene->objects[1].self_shadow);
+  EXPECT_FALSE(scene->objects[1].interreflection);
+  EXPECT_TRUE(scene->objects[2].self_shadow);
+  EXPECT_TRUE(scene->objects[2].interreflection);
+}
 
 TEST(Scene, MissingFileIsNamed) {
   auto scene = load_scene("/nonexistent/scene.json");

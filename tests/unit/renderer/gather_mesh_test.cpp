@@ -368,5 +368,55 @@ TEST(GatherMesh, FlatMeshRendersAsTheTexturedQuad) {
     }
 }
 
+// Proves a textured object's "self_shadow": false and "interreflection": false
+// act on that object alone, as the command line's switches act on all: two
+// wicker panels side by side lit from 25 degrees above their plane (where
+// self-shadowing shows), the left one switched off; the left panel's
+// pixels are those of the render with the option off for every object, bit
+// for bit, and the right panel's those of the default render (the effects
+// draw their random numbers from streams of their own, so nothing else moves).
+TEST(GatherMesh, AnObjectsEffectSwitchesActOnItAlone) {
+  REQUIRE_FIXTURE();
+  const auto scene = [&](const std::string& left_switches) {
+    return load(fmt::format(R"({{
+      "camera": {{"eye": [0, 0, 1.6], "look_at": [0, 0, 0], "up": [0, 1, 0], "fov_y_deg": 50, "width": 64, "height": 32}},
+      "materials": {{"lamp": {{"albedo": [0, 0, 0], "emission": [20, 20, 20]}}}},
+      "textures": {{"t": {{"pack": "{}"}}}},
+      "objects": [
+        {{"type": "quad", "texture": "t", "repeat": [2, 2], {}"vertices": [[-1.2, -0.6, 0], [-0.05, -0.6, 0], [-0.05, 0.6, 0], [-1.2, 0.6, 0]]}},
+        {{"type": "quad", "texture": "t", "repeat": [2, 2], "vertices": [[0.05, -0.6, 0], [1.2, -0.6, 0], [1.2, 0.6, 0], [0.05, 0.6, 0]]}},
+        {{"type": "quad", "material": "lamp", "vertices": [[-0.15, 1.747, 0.986], [-0.15, 1.873, 0.714], [0.15, 1.873, 0.714], [0.15, 1.747, 0.986]]}}]}})",
+                            (fixture().dir / "wicker.btfpack").string(), left_switches));
+  };
+  const Scene plain = scene("");
+  const RadiositySolution sol = solve(plain);
+  for (const bool shadow : {true, false}) {
+    SCOPED_TRACE(shadow ? "self_shadow" : "interreflection");
+    const Scene switched = scene(shadow ? R"("self_shadow": false, )" : R"("interreflection": false, )");
+    const RadiositySolution switched_sol = solve(switched);
+    GatherOptions o = gather_options(4), off = gather_options(4);
+    (shadow ? off.self_shadow : off.interreflection) = false;
+    const Image mixed = gather(switched, switched_sol, o).image;
+    const Image all_on = gather(plain, sol, o).image, all_off = gather(plain, sol, off).image;
+    int left_same = 0, right_same = 0, left = 0, right = 0, differ = 0;
+    for (int y = 4; y < 28; ++y)
+      for (int x = 0; x < 64; ++x) {
+        if (x > 26 && x < 37) continue;  // the gap and the panels' inner edges
+        const Rgb m = mixed.at(x, y), a = all_on.at(x, y), b = all_off.at(x, y);
+        const bool is_left = x <= 26;
+        (is_left ? left : right) += 1;
+        if (is_left && m.r == b.r && m.g == b.g && m.b == b.b) ++left_same;
+        if (!is_left && m.r == a.r && m.g == a.g && m.b == a.b) ++right_same;
+        if (is_left && !(a.r == b.r && a.g == b.g && a.b == b.b)) ++differ;
+      }
+    EXPECT_EQ(left_same, left);
+    EXPECT_EQ(right_same, right);
+    // The switch does change the left panel (measured: self-shadowing 54 of
+    // its 648 pixels, those whose lamp rays the strands block; F_i 412).
+    std::printf("%s off: %d of %d left-panel pixels change\n", shadow ? "self_shadow" : "interreflection", differ, left);
+    EXPECT_GT(differ, 20);
+  }
+}
+
 }  // namespace
 }  // namespace loom::render
