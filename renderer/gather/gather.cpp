@@ -67,6 +67,30 @@ Status Gatherer::open() {
       t.transmittance.push_back(micro->materials[m].transmittance);
     }
   }
+  // The slab tops of textured mesh triangles with micro-geometry to trace.
+  {
+    std::vector<Vec3> positions;
+    std::vector<uint32_t> indices;
+    for (uint32_t p = 0; p < uint32_t(sol_.patch_count()); ++p) {
+      const TexturedTriangle* t = patches_.textured_triangle(p);
+      if (!t || nodes_[p].texture < 0) continue;
+      const GatherTexture& tx = textures_[size_t(nodes_[p].texture)];
+      if (!tx.micro) continue;
+      const Vec3 lift = t->normal * ((std::max(tx.micro->z_max(), 0.0f) + slab_pad(*tx.micro)) * t->tile_size);
+      const auto base = uint32_t(positions.size());
+      for (int k = 0; k < 3; ++k) positions.push_back(nodes_[p].corners[size_t(k)] + lift);
+      indices.insert(indices.end(), {base, base + 1, base + 2});
+      top_patch_.push_back(p);
+    }
+    if (!top_patch_.empty()) {
+      auto device = RayDevice::create();
+      if (!device) return device.status();
+      tops_ = std::make_unique<RayScene>(*device);
+      auto id = tops_->add_triangles(positions, indices);
+      if (!id) return id.status();
+      LOOM_RETURN_IF_ERROR(tops_->commit());
+    }
+  }
   // Per node: the spread of its children's radiance (max - min over mean of
   // both sides' exitance), 0 for a leaf.
   spread_.assign(nodes_.size(), 0.0f);

@@ -204,6 +204,13 @@ class Gatherer {
   size_t max_bins_ = 1;
   size_t tracer_count_ = 0;  // distinct micro-geometry tracers (one per pack file)
   std::unique_ptr<std::atomic<LeafGather*>[]> cache_;
+  // The slab tops of the textured mesh triangles that virtual ray tracing
+  // reaches (each triangle raised by its texture's z_max plus the pad along
+  // its normal), and per triangle its patch: a ray meeting one before any
+  // patch enters the micro-geometry there, so a curved mesh's outline shows
+  // the micro-geometry standing out of it. Null without such triangles.
+  std::unique_ptr<RayScene> tops_;
+  std::vector<uint32_t> top_patch_;
   mutable std::atomic<uint64_t> leaves_built_{0}, cache_bytes_{0}, list_total_{0}, list_max_{0},
       elements_total_{0}, build_ns_{0}, cells_total_{0};
 };

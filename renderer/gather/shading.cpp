@@ -5,6 +5,7 @@
 // virtual ray tracing across [bottom, bottom + 1), virtual ray tracing alone
 // below), going on behind by the level's transparency.
 #include <algorithm>
+#include <cmath>
 
 #include "renderer/gather/gatherer.h"
 
@@ -111,6 +112,28 @@ Rgb Gatherer::shade_plain(uint32_t patch, const Hit& hit, const Ray& ray, Rng& r
 
 Rgb Gatherer::radiance(Ray ray, float spread, int depth, Rng& rng, GatherScratch& scratch) const {
   const Hit hit = patches_.rays().intersect(ray);
+  if (tops_) {
+    // A textured mesh's slab top met first: where the footprint is below the
+    // pyramid (virtual ray tracing alone), the ray enters the micro-geometry
+    // there, over that triangle, whether or not it goes on to meet the base
+    // mesh (at an outline it need not).
+    const Hit top = tops_->intersect(ray);
+    const uint32_t patch = top.valid() ? top_patch_[top.prim_id] : 0;
+    // From the front only: a ray leaving a slab upward must not re-enter it.
+    if (top.valid() && (!hit.valid() || top.t < hit.t) && dot(nodes_[patch].normal, ray.dir) < 0) {
+      const RadiosityNode& root = nodes_[patch];
+      const GatherTexture& tx = textures_[size_t(root.texture)];
+      const float cosine = std::max(std::fabs(dot(root.normal, ray.dir)), 0.02f);
+      const float footprint = std::max(top.t * spread / std::sqrt(cosine) / patches_.tile_size(patch), 1e-12f);
+      if (std::log2(1.0f / footprint) >= float(tx.levels)) {
+        GatherTextureUse& use = scratch.use[size_t(root.texture)];
+        use.samples += 1;
+        use.virtual_weight += 1;
+        use.finest = std::min(use.finest, footprint);
+        return shade_virtual(patch, ray, spread, depth, rng, scratch);
+      }
+    }
+  }
   if (!hit.valid()) return Rgb(0.0f);
   const uint32_t patch = patches_.patch_of(hit);
   if (nodes_[patch].texture >= 0) return shade_textured(patch, hit, ray, spread, depth, rng, scratch);

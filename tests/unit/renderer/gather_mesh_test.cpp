@@ -281,6 +281,25 @@ TEST(GatherMesh, CylinderAndTorusMatchTheExplicitPathTracer) {
       worst = std::max(worst, std::fabs(ratio - 1));
       EXPECT_NEAR(ratio, 1.0, (std::string(c.texture) == "brick" ? 0.02 : 0.04) + 4 * sigma) << "quarter " << q;
     }
+    {
+      // The outline: pixels just outside the base mesh's silhouette (its
+      // neighbours within 2 pixels), where the explicit form's micro-geometry
+      // stands out of it; the floor and wall behind fill the rest.
+      std::vector<uint8_t> outline(pixels.mask.size(), 0);
+      for (int y = 2; y + 2 < kH; ++y)
+        for (int x = 2; x + 2 < kW; ++x) {
+          const size_t i = size_t(y) * kW + size_t(x);
+          if (pixels.mask[i]) continue;
+          for (int dy = -2; dy <= 2; ++dy)
+            for (int dx = -2; dx <= 2; ++dx)
+              if (pixels.mask[size_t(y + dy) * kW + size_t(x + dx)]) outline[i] = 1;
+        }
+      const RegionMean p = path_region(ref, outline), m = gather_region(g[0], g[1], outline);
+      const double ratio = m.mean / p.mean;
+      const double sigma = std::hypot(p.sigma / p.mean, m.sigma / p.mean);
+      table += fmt::format("; outline {:+.1f}% ({} px, sigma {:.1f}%)", 100 * (ratio - 1), p.pixels, 100 * sigma);
+      EXPECT_NEAR(ratio, 1.0, 0.03 + 4 * sigma) << "outline";
+    }
     if (c.cylinder) {
       // The seam, at u = 0 facing the camera (the point (0, y, 0.5)): its
       // pixels (3 columns either side of where the hits' x crosses 0) against
