@@ -226,7 +226,13 @@ std::string room(const std::string& camera, const std::string& texture, const st
 // bright as the same pixels of the same cylinder with its seam at the back,
 // within 1% plus four standard errors. Before virtual ray tracing went on
 // past every slab it crossed, the wicker cylinder read 9% dark (its rays
-// through holes traced the near wall twice).
+// through holes traced the near wall twice). And the outline (2 pixels
+// outside the base mesh's silhouette, where the micro-geometry stands out of
+// it) within 2% plus four standard errors: measured -0.5% / -1.0% / +0.3% /
+// +1.0% since rays enter the slab at its top (Gatherer::tops_), -0.5% /
+// -2.5% / +0.3% / -3.0% when they entered it only where they met the base
+// mesh (the wicker torus's quarters then -3.3%, -0.2%, -2.4%, +0.2%; now
+// -1.4%, -0.2%, +1.3%, +1.0%).
 TEST(GatherMesh, CylinderAndTorusMatchTheExplicitPathTracer) {
   REQUIRE_FIXTURE();
   constexpr int kW = 96, kH = 72;
@@ -298,7 +304,7 @@ TEST(GatherMesh, CylinderAndTorusMatchTheExplicitPathTracer) {
       const double ratio = m.mean / p.mean;
       const double sigma = std::hypot(p.sigma / p.mean, m.sigma / p.mean);
       table += fmt::format("; outline {:+.1f}% ({} px, sigma {:.1f}%)", 100 * (ratio - 1), p.pixels, 100 * sigma);
-      EXPECT_NEAR(ratio, 1.0, 0.03 + 4 * sigma) << "outline";
+      EXPECT_NEAR(ratio, 1.0, 0.02 + 4 * sigma) << "outline";
     }
     if (c.cylinder) {
       // The seam, at u = 0 facing the camera (the point (0, y, 0.5)): its
