@@ -101,7 +101,7 @@ const MeshFixture& fixture() {
     // texture 8 whole tiles on, so the same surface in the world).
     loom::test::write_text(r.dir / "cylinder.obj", cylinder_obj(48, 8, 0.5f, 1.5f, 0.5f * kPi));
     loom::test::write_text(r.dir / "cylinder_back.obj", cylinder_obj(48, 8, 0.5f, 1.5f, 1.5f * kPi));
-    loom::test::write_text(r.dir / "torus.obj", torus_obj(48, 16, 1.0f, 0.35f, 0.0f));
+    loom::test::write_text(r.dir / "torus.obj", torus_obj(32, 16, 1.0f, 0.35f, 0.0f));
     loom::test::write_text(r.dir / "flat.obj",
                            "v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n"
                            "f 1/1 2/2 3/3\nf 1/1 3/3 4/4\n");
@@ -228,11 +228,11 @@ std::string room(const std::string& camera, const std::string& texture, const st
 // past every slab it crossed, the wicker cylinder read 9% dark (its rays
 // through holes traced the near wall twice). And the outline (2 pixels
 // outside the base mesh's silhouette, where the micro-geometry stands out of
-// it) within 2% plus four standard errors: measured -0.5% / -1.0% / +0.3% /
-// +1.0% since rays enter the slab at its top (Gatherer::tops_), -0.5% /
-// -2.5% / +0.3% / -3.0% when they entered it only where they met the base
-// mesh (the wicker torus's quarters then -3.3%, -0.2%, -2.4%, +0.2%; now
-// -1.4%, -0.2%, +1.3%, +1.0%).
+// it) within 2% plus four standard errors: measured -0.5% / -1.0% / +0.4% /
+// +1.2% since rays enter the slab at its top (Gatherer::tops_). On a 48 x 16
+// torus, when they entered it only where they met the base mesh: outlines
+// -0.5% / -2.5% / +0.3% / -3.0%, the wicker torus's quarters -3.3%, -0.2%,
+// -2.4%, +0.2% (with the slab tops -1.4%, -0.2%, +1.3%, +1.0%).
 TEST(GatherMesh, CylinderAndTorusMatchTheExplicitPathTracer) {
   REQUIRE_FIXTURE();
   constexpr int kW = 96, kH = 72;
