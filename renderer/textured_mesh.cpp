@@ -150,6 +150,14 @@ float TexturedTriangle::distance_to_side(Vec3 p, Vec3 d, int& edge, int skip) co
   return best;
 }
 
+bool TexturedTriangle::contains(Vec3 p) const {
+  for (int e = 0; e < 3; ++e) {
+    const Vec2 a = minus(uv[e], base), along = minus(uv[(e + 1) % 3], uv[e]);
+    if (cross2(along, Vec2{p.x - a.x, p.y - a.y}) < 0) return false;
+  }
+  return true;
+}
+
 double tiles_overlapped(const TexturedTriangle& t) {
   const float u0 = std::min({t.uv[0].x, t.uv[1].x, t.uv[2].x}), u1 = std::max({t.uv[0].x, t.uv[1].x, t.uv[2].x});
   const float v0 = std::min({t.uv[0].y, t.uv[1].y, t.uv[2].y}), v1 = std::max({t.uv[0].y, t.uv[1].y, t.uv[2].y});

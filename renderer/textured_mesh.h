@@ -73,6 +73,8 @@ struct TexturedTriangle {
   // already beyond one; infinite, edge -1, for a direction along the normal),
   // leaving out side `skip` (-1: none).
   float distance_to_side(Vec3 p, Vec3 d, int& edge, int skip = -1) const;
+  // Whether local point p lies over the triangle (its sides count).
+  bool contains(Vec3 p) const;
 };
 
 // The map of every triangle of `mesh` with area (those without are left out,

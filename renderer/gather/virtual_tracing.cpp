@@ -49,16 +49,35 @@ bool slab_span(Vec3 origin, Vec3 n, float s, const PeriodicTracer& micro, const 
   return true;
 }
 
+// The ray's span through `slab` into `span`, and `out` as for a ray that
+// crosses it touching nothing; false when there is nothing to trace (a ray
+// parallel to the slab: kLost; or past it already: through).
+template <typename Slab>
+bool start_trace(const Slab& slab, const PeriodicTracer& micro, const Ray& ray, SlabSpan& span, VirtualHit& out) {
+  if (!slab_span(slab.origin(), slab.normal(), slab.tile_size(), micro, ray, span)) return false;
+  out.t = span.t_entry;
+  out.end = span.far_face;
+  out.through = true;
+  return span.t_exit > span.t_entry;
+}
+
+// A hit on the sample's `triangle` at `tile_point` of `at` (unwrapped), its
+// normal there `tile_normal`: the hit's world point and normal.
+template <typename Slab>
+void finish_hit(const Slab& at, uint32_t triangle, Vec3 tile_point, Vec3 tile_normal, VirtualHit& out) {
+  out.triangle = triangle;
+  out.tile_point = tile_point;
+  out.point = at.to_world(tile_point);
+  out.tile_normal = tile_normal;
+  out.normal = at.normal_to_world(tile_point, tile_normal);
+}
+
 }  // namespace
 
 VirtualHit trace_virtual(const QuadSlab& slab, const PeriodicTracer& micro, const Ray& ray) {
   VirtualHit out;
   SlabSpan span;
-  if (!slab_span(slab.origin(), slab.normal(), slab.tile_size(), micro, ray, span)) return out;
-  out.t = span.t_entry;
-  out.end = span.far_face;
-  out.through = true;
-  if (!(span.t_exit > span.t_entry)) return out;
+  if (!start_trace(slab, micro, ray, span, out)) return out;
   const Vec3 a = slab.map.tile_from_world(slab.i, slab.j, ray.origin + ray.dir * span.t_entry);
   const Vec3 b = slab.to_texture(ray.origin + ray.dir * span.t_exit);
   const Vec3 segment = b - a;
@@ -72,12 +91,7 @@ VirtualHit trace_virtual(const QuadSlab& slab, const PeriodicTracer& micro, cons
   out.end = h.end;
   out.through = h.end == span.far_face || h.end == TraceEnd::kExitSide;
   out.t = span.t_entry + (span.t_exit - span.t_entry) * std::min(h.distance / length_tile, 1.0f);
-  if (h.end != TraceEnd::kHit) return out;
-  out.triangle = h.triangle;
-  out.tile_point = a + d * h.distance;
-  out.point = slab.to_world(out.tile_point);
-  out.tile_normal = h.normal;
-  out.normal = slab.normal_to_world(out.tile_point, h.normal);
+  if (h.end == TraceEnd::kHit) finish_hit(slab, h.triangle, a + d * h.distance, h.normal, out);
   return out;
 }
 
@@ -175,40 +189,36 @@ uint32_t locate_on_mesh(const PatchScene& scene, uint32_t patch, Vec3 p, Vec3 w,
 VirtualHit trace_virtual(const TriangleSlab& slab, const PeriodicTracer& micro, const Ray& ray) {
   VirtualHit out;
   SlabSpan span;
-  if (!slab_span(slab.origin(), slab.normal(), slab.tile_size(), micro, ray, span)) return out;
-  out.t = span.t_entry;
-  out.end = span.far_face;
-  out.through = true;
-  if (!(span.t_exit > span.t_entry)) return out;
-  // The ray met the triangle's plane (h = 0) inside it; it entered the slab
+  if (!start_trace(slab, micro, ray, span, out)) return out;
+  // Where the ray enters the slab: over the triangle (a ray that met its
+  // slab top), or, for a ray that met the triangle's plane (h = 0) inside it,
   // over whichever triangle lies that far back across the surface.
-  const float h0 = dot(ray.origin - slab.origin(), slab.normal());
-  const float dh = dot(ray.dir, slab.normal());
-  const float t_base = -h0 / dh;
-  const Vec3 base = ray.origin + ray.dir * t_base;
-  const float back = t_base - span.t_entry;
-  const uint32_t start = back > 0 ? locate_on_mesh(slab.scene, slab.patch, base, -ray.dir, back)
-                                  : locate_on_mesh(slab.scene, slab.patch, base, ray.dir, -back);
+  const Vec3 entry = ray.origin + ray.dir * span.t_entry;
+  uint32_t start = slab.patch;
+  if (!slab.tri().contains(slab.to_texture(entry))) {
+    const float h0 = dot(ray.origin - slab.origin(), slab.normal());
+    const float dh = dot(ray.dir, slab.normal());
+    const float t_base = -h0 / dh;
+    const Vec3 base = ray.origin + ray.dir * t_base;
+    const float back = t_base - span.t_entry;
+    start = back > 0 ? locate_on_mesh(slab.scene, slab.patch, base, -ray.dir, back)
+                     : locate_on_mesh(slab.scene, slab.patch, base, ray.dir, -back);
+  }
   const float scale = length(ray.dir);
   const Vec3 w = ray.dir / scale;
-  const MeshWalk walk = walk_mesh(slab.scene, start, micro, ray.origin + ray.dir * span.t_entry, w, false);
+  const MeshWalk walk = walk_mesh(slab.scene, start, micro, entry, w, false);
   out.queries = walk.queries;
   out.end = walk.end;
-  out.through = walk.end == TraceEnd::kExitFront || walk.end == TraceEnd::kExitBack || walk.end == TraceEnd::kExitSide;
+  const bool face = walk.end == TraceEnd::kExitFront || walk.end == TraceEnd::kExitBack;
+  out.through = face || walk.end == TraceEnd::kExitSide;
   // Through a face: on past the slab of every triangle the walk crossed, so
   // that the ray going on in the scene does not meet one of their base
   // triangles again and trace its micro-geometry twice (over a fold, a point
   // below one triangle's slab may still be inside its neighbour's).
-  const bool face = walk.end == TraceEnd::kExitFront || walk.end == TraceEnd::kExitBack;
   out.t = span.t_entry + (face ? std::max(walk.distance, walk.beyond) : walk.distance) / scale;
   out.patch = walk.patch;
-  if (walk.end != TraceEnd::kHit) return out;
-  const TriangleSlab at = slab.at(walk.patch);
-  out.triangle = walk.hit.triangle;
-  out.tile_point = walk.texture_point;
-  out.point = at.to_world(out.tile_point);
-  out.tile_normal = walk.hit.normal;
-  out.normal = at.normal_to_world(out.tile_point, walk.hit.normal);
+  if (walk.end == TraceEnd::kHit)
+    finish_hit(slab.at(walk.patch), walk.hit.triangle, walk.texture_point, walk.hit.normal, out);
   return out;
 }
 
