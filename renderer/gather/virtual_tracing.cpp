@@ -326,7 +326,8 @@ Rgb Gatherer::shade_virtual(const Slab& slab, uint32_t patch, const Ray& ray, fl
       return vis.end != TraceEnd::kHit && vis.end != TraceEnd::kLost;
     };
     const Rgb rho = tx.reflectance[tri] * kInvPi, tau = tx.transmittance[tri] * kInvPi;
-    const bool fi = options_.interreflection && (off & kNoInterreflection) == 0 && front_seen && tx.interreflection.patch_count() > tri;
+    const bool fi = options_.interreflection && (off & kNoInterreflection) == 0 && front_seen &&
+                    tx.interreflection.patch_count() > tri;
     const auto sphere = 2 * size_t(tx.tables->count);
     const float* f = fi ? tx.interreflection.data().data() + size_t(tri) * sphere * 3 : nullptr;
     // What arrives from the scene along wd at y, from where the line leaves
