@@ -41,8 +41,9 @@ struct MeshFixture {
 };
 
 // A cylinder of `around` x `up` quads of two triangles (radius r, height h,
-// about the y axis from y = 0), u around from angle `seam` (radians from +x
-// toward +z... turning so that fronts face outward), v up.
+// about the y axis from y = 0), v up and u around from its seam at angle
+// `seam` (radians in the x-z plane from +x toward +z), turning the way that
+// makes the fronts face outward.
 std::string cylinder_obj(int around, int up, float r, float h, float seam) {
   std::string obj;
   for (int j = 0; j <= up; ++j)
