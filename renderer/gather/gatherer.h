@@ -178,6 +178,9 @@ class Gatherer {
   // transparency along d returned in `transparency`.
   Rgb shade_level(const RadiosityNode& node, const GatherTexture& tx, int level, Vec2 uv, Vec3 d,
                   const Rgb* incoming, float& transparency) const;
+  // A sub-pixel's footprint on textured patch `patch` at `distance` along
+  // `ray`, in tiles (grown by the slant, floored above 0).
+  float footprint_tiles(uint32_t patch, float distance, const Ray& ray, float spread) const;
   Rgb shade_textured(uint32_t patch, const Hit& hit, const Ray& ray, float spread, int depth,
                      Rng& rng, GatherScratch& scratch) const;
   Rgb shade_virtual(uint32_t patch, const Ray& ray, float spread, int depth, Rng& rng,

@@ -35,16 +35,18 @@ Rgb Gatherer::shade_level(const RadiosityNode& node, const GatherTexture& tx, in
   return l;
 }
 
+float Gatherer::footprint_tiles(uint32_t patch, float distance, const Ray& ray, float spread) const {
+  const float cosine = std::max(std::fabs(dot(nodes_[patch].normal, ray.dir)), 0.02f);
+  return std::max(distance * spread / std::sqrt(cosine) / patches_.tile_size(patch), 1e-12f);
+}
+
 Rgb Gatherer::shade_textured(uint32_t patch, const Hit& hit, const Ray& ray, float spread, int depth,
                              Rng& rng, GatherScratch& scratch) const {
   const RadiosityNode& root = nodes_[patch];
   const GatherTexture& tx = textures_[size_t(root.texture)];
   GatherTextureUse& use = scratch.use[size_t(root.texture)];
   const Vec2 uv = patches_.hit_uv(hit, ray);
-  const float distance = hit.t;
-  const float cosine = std::max(std::fabs(dot(root.normal, ray.dir)), 0.02f);
-  const float tile_size = patches_.tile_size(patch);
-  const float footprint = std::max(distance * spread / std::sqrt(cosine) / tile_size, 1e-12f);
+  const float footprint = footprint_tiles(patch, hit.t, ray, spread);
   const float lambda = std::log2(1.0f / footprint);
   const int bottom = tx.levels - 1;
   use.samples += 1;
@@ -123,8 +125,7 @@ Rgb Gatherer::radiance(Ray ray, float spread, int depth, Rng& rng, GatherScratch
     if (top.valid() && (!hit.valid() || top.t < hit.t) && dot(nodes_[patch].normal, ray.dir) < 0) {
       const RadiosityNode& root = nodes_[patch];
       const GatherTexture& tx = textures_[size_t(root.texture)];
-      const float cosine = std::max(std::fabs(dot(root.normal, ray.dir)), 0.02f);
-      const float footprint = std::max(top.t * spread / std::sqrt(cosine) / patches_.tile_size(patch), 1e-12f);
+      const float footprint = footprint_tiles(patch, top.t, ray, spread);
       if (std::log2(1.0f / footprint) >= float(tx.levels)) {
         GatherTextureUse& use = scratch.use[size_t(root.texture)];
         use.samples += 1;

@@ -103,13 +103,17 @@ Result<InitialPatches> make_initial_patches(const Scene& scene, const RadiosityO
                    kMaxMemoryBytes >> 30);
     return Status::ok();
   };
+  // The opened texture an object names (null: none, or not opened).
+  const auto texture_of = [&](const SceneObject& obj) -> const RadiosityTexture* {
+    if (obj.texture < 0 || size_t(obj.texture) >= textures.list.size()) return nullptr;
+    return textures.list[size_t(obj.texture)].get();
+  };
   if (!options.explicit_form)
     for (const SceneObject& obj : scene.objects) {
       if (obj.type == ObjectType::kMesh) continue;  // counted when loaded
-      const bool textured =
-          obj.texture >= 0 && size_t(obj.texture) < textures.list.size() && textures.list[size_t(obj.texture)];
-      LOOM_RETURN_IF_ERROR(plan(textured ? uint64_t(obj.repeat_m) * uint64_t(obj.repeat_n) : 1,
-                                textured ? uint64_t(textures.list[size_t(obj.texture)]->count) : 1, obj.location));
+      const RadiosityTexture* tx = texture_of(obj);
+      LOOM_RETURN_IF_ERROR(plan(tx ? uint64_t(obj.repeat_m) * uint64_t(obj.repeat_n) : 1,
+                                tx ? uint64_t(tx->count) : 1, obj.location));
     }
 
   // Plain quads, mesh triangles and textured tiles, in scene order.
@@ -189,15 +193,13 @@ Result<InitialPatches> make_initial_patches(const Scene& scene, const RadiosityO
         return error("{}: {}: the mesh's material is out of range", source, obj.location);
       auto mesh = load_mesh(obj.file);
       if (!mesh) return error("{}: {}: {}", source, obj.location, mesh.message());
-      const bool textured =
-          obj.texture >= 0 && size_t(obj.texture) < textures.list.size() && textures.list[size_t(obj.texture)];
-      if (textured) {
+      if (const RadiosityTexture* tx = texture_of(obj)) {
         // Every triangle one patch, mapped to texture space by its UVs
         // (renderer/textured_mesh.h), its sub-patches reading the pack's
         // cells under them.
         auto mapped = map_textured_mesh(*mesh, obj.repeat_m, obj.repeat_n, obj.file.string());
         if (!mapped) return error("{}: {}: {}", source, obj.location, mapped.message());
-        LOOM_RETURN_IF_ERROR(plan(mapped->size(), uint64_t(textures.list[size_t(obj.texture)]->count), obj.location));
+        LOOM_RETURN_IF_ERROR(plan(mapped->size(), uint64_t(tx->count), obj.location));
         const size_t first_map = out.textured_triangles.size();
         std::vector<int32_t> patch_of(mapped->size(), -1);
         for (size_t k = 0; k < mapped->size(); ++k) {

@@ -40,47 +40,6 @@ struct MeshFixture {
   fs::path dir;
 };
 
-// A cylinder of `around` x `up` quads of two triangles (radius r, height h,
-// about the y axis from y = 0), v up and u around from its seam at angle
-// `seam` (radians in the x-z plane from +x toward +z), turning the way that
-// makes the fronts face outward.
-std::string cylinder_obj(int around, int up, float r, float h, float seam) {
-  std::string obj;
-  for (int j = 0; j <= up; ++j)
-    for (int i = 0; i <= around; ++i) {
-      const float a = seam - 2 * kPi * float(i) / float(around);
-      obj += fmt::format("v {:.9g} {:.9g} {:.9g}\nvt {:.9g} {:.9g}\n", r * std::cos(a), h * float(j) / float(up),
-                         r * std::sin(a), float(i) / float(around), float(j) / float(up));
-    }
-  const int row = around + 1;
-  for (int j = 0; j < up; ++j)
-    for (int i = 0; i < around; ++i) {
-      const int a = j * row + i + 1, b = a + 1, c = a + row + 1, d = a + row;
-      obj += fmt::format("f {0}/{0} {1}/{1} {2}/{2}\nf {0}/{0} {2}/{2} {3}/{3}\n", a, b, c, d);
-    }
-  return obj;
-}
-
-// A torus (centre radius R, tube radius r, about the y axis, centre at
-// height y0), u along the big circle, v around the tube, fronts outward.
-std::string torus_obj(int around, int tube, float big, float small, float y0) {
-  std::string obj;
-  for (int j = 0; j <= tube; ++j)
-    for (int i = 0; i <= around; ++i) {
-      const float a = -2 * kPi * float(i) / float(around), b = 2 * kPi * float(j) / float(tube);
-      const float ring = big + small * std::cos(b);
-      obj += fmt::format("v {:.9g} {:.9g} {:.9g}\nvt {:.9g} {:.9g}\n", ring * std::cos(a), y0 + small * std::sin(b),
-                         ring * std::sin(a), float(i) / float(around), float(j) / float(tube));
-    }
-  const int row = around + 1;
-  for (int j = 0; j < tube; ++j)
-    for (int i = 0; i < around; ++i) {
-      const int a = j * row + i + 1, b = a + 1, c = a + row + 1, d = a + row;
-      obj += fmt::format("f {0}/{0} {1}/{1} {2}/{2}\nf {0}/{0} {2}/{2} {3}/{3}\n", a, b, c, d);
-    }
-  return obj;
-}
-
 const MeshFixture& fixture() {
   static const MeshFixture f = [] {
     MeshFixture r;
@@ -100,9 +59,9 @@ const MeshFixture& fixture() {
     // The seam faces the camera (at +z): u = 0 at angle pi / 2; the same
     // cylinder with its seam at the back (half a turn: the same vertices, the
     // texture 8 whole tiles on, so the same surface in the world).
-    loom::test::write_text(r.dir / "cylinder.obj", cylinder_obj(48, 8, 0.5f, 1.5f, 0.5f * kPi));
-    loom::test::write_text(r.dir / "cylinder_back.obj", cylinder_obj(48, 8, 0.5f, 1.5f, 1.5f * kPi));
-    loom::test::write_text(r.dir / "torus.obj", torus_obj(32, 16, 1.0f, 0.35f, 0.0f));
+    loom::test::write_text(r.dir / "cylinder.obj", test::cylinder_obj(48, 8, 0.5f, 1.5f, 0.5f * kPi));
+    loom::test::write_text(r.dir / "cylinder_back.obj", test::cylinder_obj(48, 8, 0.5f, 1.5f, 1.5f * kPi));
+    loom::test::write_text(r.dir / "torus.obj", test::torus_obj(32, 16, 1.0f, 0.35f, 0.0f));
     loom::test::write_text(r.dir / "flat.obj",
                            "v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n"
                            "f 1/1 2/2 3/3\nf 1/1 3/3 4/4\n");
@@ -257,14 +216,8 @@ TEST(GatherMesh, CylinderAndTorusMatchTheExplicitPathTracer) {
     const float floor_y = c.cylinder ? -0.3f : -0.5f;
     const Scene scene = load(room(c.cylinder ? cylinder_camera : torus_camera, c.texture, object, floor_y));
     const RadiositySolution sol = solve(scene);
-    Image g[2];
-    for (int k = 0; k < 2; ++k) {
-      GatherOptions o = gather_options(16);
-      o.seed = uint64_t(k) + 1;
-      const Gathered gathered = gather(scene, sol, o);
-      EXPECT_EQ(bad_pixels(gathered.image), 0);
-      g[k] = gathered.image;
-    }
+    const auto gathered = gather_two_seeds(scene, sol, gather_options(16), 1);
+    const Image g[2] = {gathered[0].image, gathered[1].image};
     const Traced ref = path_trace(scene, 512, 3);
     const MeshPixels pixels = mesh_pixels(scene, fixture().dir / (c.cylinder ? "cylinder.obj" : "torus.obj"), kW, kH);
     std::string table;
@@ -326,12 +279,8 @@ TEST(GatherMesh, CylinderAndTorusMatchTheExplicitPathTracer) {
           R"({"type": "mesh", "file": "cylinder_back.obj", "texture": "t", "repeat": [16, 8]})";
       const Scene back = load(room(cylinder_camera, c.texture, back_object, floor_y));
       const RadiositySolution back_sol = solve(back);
-      Image b[2];
-      for (int k = 0; k < 2; ++k) {
-        GatherOptions o = gather_options(16);
-        o.seed = uint64_t(k) + 11;
-        b[k] = gather(back, back_sol, o).image;
-      }
+      const auto back_gathered = gather_two_seeds(back, back_sol, gather_options(16), 11);
+      const Image b[2] = {back_gathered[0].image, back_gathered[1].image};
       const RegionMean front_seam = gather_region(g[0], g[1], seam_mask), back_seam = gather_region(b[0], b[1], seam_mask);
       const double step = front_seam.mean / back_seam.mean - 1;
       const double sigma = std::hypot(front_seam.sigma, back_seam.sigma) / back_seam.mean;
@@ -375,14 +324,10 @@ TEST(GatherMesh, FlatMeshRendersAsTheTexturedQuad) {
       EXPECT_NEAR(b.mean / a.mean, 1.0, 4 * std::hypot(a.sigma, b.sigma) / a.mean);
       // Gathering and radiosity.
       const RadiositySolution sq = solve(quad), sm = solve(mesh);
-      Image gq[2], gm[2];
-      for (int k = 0; k < 2; ++k) {
-        GatherOptions o = gather_options(16);
-        o.seed = uint64_t(k) + 1;
-        gq[k] = gather(quad, sq, o).image;
-        gm[k] = gather(mesh, sm, o).image;
-      }
-      const RegionMean q = gather_region(gq[0], gq[1], all), m = gather_region(gm[0], gm[1], all);
+      const auto gq = gather_two_seeds(quad, sq, gather_options(16), 1);
+      const auto gm = gather_two_seeds(mesh, sm, gather_options(16), 1);
+      const RegionMean q = gather_region(gq[0].image, gq[1].image, all);
+      const RegionMean m = gather_region(gm[0].image, gm[1].image, all);
       EXPECT_NEAR(m.mean / q.mean, 1.0, 0.01 + 4 * std::hypot(q.sigma, m.sigma) / q.mean);
       auto rq = render_radiosity_preview(sq, quad.camera, 48, 36), rm = render_radiosity_preview(sm, mesh.camera, 48, 36);
       ASSERT_TRUE(rq && rm);

@@ -1098,13 +1098,10 @@ TEST(GatherVirtual, LitWallOfEverySampleMatchesTheExplicitPathTracer) {
       const Scene scene = parse_or_die(lit_wall_scene(pack, elevation));
       const RadiositySolution sol = solve_or_die(scene, 1e-3, 4);
       double g[2];
+      const auto gathered = gather_two_seeds(scene, sol, gather_options(64), 1);
       for (int k = 0; k < 2; ++k) {
-        GatherOptions o = gather_options(64);
-        o.seed = uint64_t(k) + 1;
-        const Gathered gathered = gather(scene, sol, o);
-        EXPECT_EQ(bad_pixels(gathered.image), 0);
-        EXPECT_GT(stat(gathered.stats, "gather/textures/t/virtual_weight"), 0.999);
-        g[k] = image_mean(gathered.image);
+        EXPECT_GT(stat(gathered[size_t(k)].stats, "gather/textures/t/virtual_weight"), 0.999);
+        g[k] = image_mean(gathered[size_t(k)].image);
       }
       const Traced ref = path_trace(scene, 256, 7);
       const double p = image_mean(ref.image);

@@ -3,6 +3,7 @@
 // the reference's own noise, relative MSE and region means.
 #pragma once
 
+#include <array>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -37,6 +38,22 @@ inline Gathered gather(const Scene& scene, const RadiositySolution& sol, const G
   EXPECT_TRUE(image.is_ok()) << image.message();
   if (image.is_ok()) g.image = std::move(image).value();
   return g;
+}
+
+// Pixels with a non-finite or negative channel.
+inline int bad_pixels(const Image& image);
+
+// Two gatherings of `scene` with seeds `first_seed` and `first_seed + 1`
+// (their difference measures the gathering's noise), neither with a bad pixel.
+inline std::array<Gathered, 2> gather_two_seeds(const Scene& scene, const RadiositySolution& sol, GatherOptions o,
+                                                uint64_t first_seed) {
+  std::array<Gathered, 2> out;
+  for (int k = 0; k < 2; ++k) {
+    o.seed = first_seed + uint64_t(k);
+    out[size_t(k)] = gather(scene, sol, o);
+    EXPECT_EQ(bad_pixels(out[size_t(k)].image), 0);
+  }
+  return out;
 }
 
 // A number in the stats, or -1 when the key is missing.

@@ -4,6 +4,7 @@
 #include <sys/wait.h>
 
 #include <array>
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -154,6 +155,50 @@ inline std::string write_flat_pack(const std::string& name, float albedo, int bi
   const Status written = writer.write(path);
   EXPECT_TRUE(written.is_ok()) << written.message();
   return path;
+}
+
+// An OBJ of a (u, v) grid of `nu` x `nv` quads of two triangles, vertex
+// (i, j) at point(i, j) with texture coordinates (i / nu, j / nv),
+// each quad (i, j) (i+1, j) (i+1, j+1) (i, j+1) wound counter-clockwise in
+// texture space (fronts along du x dv), as tools/samples/make_uv_mesh.py
+// writes its shapes.
+template <typename Point>
+std::string grid_obj(int nu, int nv, Point&& point) {
+  std::string obj;
+  for (int j = 0; j <= nv; ++j)
+    for (int i = 0; i <= nu; ++i) {
+      const float u = float(i) / float(nu), v = float(j) / float(nv);
+      const Vec3 p = point(i, j);
+      obj += fmt::format("v {:.9g} {:.9g} {:.9g}\nvt {:.9g} {:.9g}\n", p.x, p.y, p.z, u, v);
+    }
+  const int row = nu + 1;
+  for (int j = 0; j < nv; ++j)
+    for (int i = 0; i < nu; ++i) {
+      const int a = j * row + i + 1, b = a + 1, c = a + row + 1, d = a + row;
+      obj += fmt::format("f {0}/{0} {1}/{1} {2}/{2}\nf {0}/{0} {2}/{2} {3}/{3}\n", a, b, c, d);
+    }
+  return obj;
+}
+
+// A cylinder of `around` x `up` quads (radius r, height h, about the y axis
+// from y = 0), v up and u around from its seam at angle `seam` (radians in
+// the x-z plane from +x toward +z), turning the way that makes the fronts
+// face outward.
+inline std::string cylinder_obj(int around, int up, float r, float h, float seam) {
+  return grid_obj(around, up, [&](int i, int j) {
+    const float a = seam - 2 * kPi * float(i) / float(around);
+    return Vec3(r * std::cos(a), h * float(j) / float(up), r * std::sin(a));
+  });
+}
+
+// A torus (centre radius `big`, tube radius `small`, about the y axis, its
+// centre at height y0), u along the big circle, v around the tube, fronts outward.
+inline std::string torus_obj(int around, int tube, float big, float small, float y0) {
+  return grid_obj(around, tube, [&](int i, int j) {
+    const float a = -2 * kPi * float(i) / float(around), b = 2 * kPi * float(j) / float(tube);
+    const float ring = big + small * std::cos(b);
+    return Vec3(ring * std::cos(a), y0 + small * std::sin(b), ring * std::sin(a));
+  });
 }
 
 }  // namespace loom::render::test

@@ -207,24 +207,6 @@ TEST_F(TexturedMeshScene, HugeTextureCoordinatesAreRefusedBySize) {
   EXPECT_NE(b.message().find("/objects/0: the explicit form could have up to"), std::string::npos) << b.message();
 }
 
-// A cylinder of `segments` sides (radius r, height h, about the y axis from
-// y = 0) as an OBJ with texture coordinates (u around, v up, fronts outward),
-// as tools/samples/make_uv_mesh.py writes it.
-std::string cylinder_obj(int segments, float r, float h) {
-  std::string obj;
-  for (int j = 0; j <= 1; ++j)
-    for (int i = 0; i <= segments; ++i) {
-      const float a = -2 * kPi * float(i) / float(segments);
-      obj += fmt::format("v {:.9g} {:.9g} {:.9g}\nvt {:.9g} {}\n", r * std::cos(a), h * float(j), r * std::sin(a),
-                         float(i) / float(segments), j);
-    }
-  for (int i = 0; i < segments; ++i) {
-    const int a = i + 1, b = i + 2, c = segments + 3 + i, d = segments + 2 + i;
-    obj += fmt::format("f {0}/{0} {1}/{1} {2}/{2}\nf {0}/{0} {2}/{2} {3}/{3}\n", a, b, c, d);
-  }
-  return obj;
-}
-
 // Ray parameter where a ray from inside the annulus r_in <= |xz| <= r_out
 // leaves it (infinite if it never does).
 float leave_annulus(const Ray& ray, float r_in, float r_out) {
@@ -258,7 +240,7 @@ TEST_F(TexturedMeshScene, VirtualRaysOverACurvedMeshMeetItsExplicitForm) {
   ASSERT_TRUE(pack_ok_);
   constexpr int kSegments = 16;
   constexpr float kR = 0.5f, kH = 1.5f;
-  loom::test::write_text(*dir_ / "cylinder.obj", cylinder_obj(kSegments, kR, kH));
+  loom::test::write_text(*dir_ / "cylinder.obj", test::cylinder_obj(kSegments, 1, kR, kH, 0));
   for (const char* sample : {"brick", "wicker"}) {
   SCOPED_TRACE(sample);
   const Scene scene = load(R"({"type": "mesh", "file": "cylinder.obj", "texture": "t", "repeat": [16, 8]})", sample);
