@@ -106,21 +106,28 @@ int HemisphereBins::sphere_bin_of(Vec3 dir_local) const {
 HemisphereBins::Bilinear HemisphereBins::sphere_bilinear(Vec3 dir_local) const {
   const int side = dir_local.z >= 0 ? 0 : 1;
   const Square sq = hemisphere_to_square_d(dir_local);
-  // Position among the bin centres: centre k sits at k + 0.5 bins.
-  const auto axis = [this](double x, int& k0, float& frac) {
-    const double p = std::clamp(x * n_ - 0.5, 0.0, double(n_ - 1));
-    k0 = std::min(int(p), n_ - 1);
-    frac = float(p - k0);
+  // Position among the bin centres: centre k sits at k + 0.5 bins. Between
+  // the outermost centre and the square's edge (the horizon) the weight falls
+  // linearly to 0 there.
+  const auto axis = [this](double x, int& k0, float& frac, float& scale) {
+    const double p = x * n_ - 0.5;
+    scale = 1;
+    if (p < 0) scale = float(std::max(0.0, 1 + 2 * p));
+    if (p > n_ - 1) scale = float(std::max(0.0, 1 - 2 * (p - (n_ - 1))));
+    const double q = std::clamp(p, 0.0, double(n_ - 1));
+    k0 = std::min(int(q), n_ - 1);
+    frac = float(q - k0);
     if (k0 == n_ - 1) frac = 0;
   };
   int c0 = 0, r0 = 0;
-  float fc = 0, fr = 0;
-  axis(sq.s, c0, fc);
-  axis(sq.t, r0, fr);
+  float fc = 0, fr = 0, sc = 1, sr = 1;
+  axis(sq.s, c0, fc, sc);
+  axis(sq.t, r0, fr, sr);
   const int c1 = std::min(c0 + 1, n_ - 1), r1 = std::min(r0 + 1, n_ - 1);
   const int base = side * count();
+  const float edge = sc * sr;
   return {{base + r0 * n_ + c0, base + r0 * n_ + c1, base + r1 * n_ + c0, base + r1 * n_ + c1},
-          {(1 - fc) * (1 - fr), fc * (1 - fr), (1 - fc) * fr, fc * fr}};
+          {(1 - fc) * (1 - fr) * edge, fc * (1 - fr) * edge, (1 - fc) * fr * edge, fc * fr * edge}};
 }
 
 Vec3 HemisphereBins::direction(int bin, Side side, float u, float v) const {

@@ -42,10 +42,13 @@ class HemisphereBins {
   int bin_of(Vec3 dir_local, Side* side = nullptr) const;
   int sphere_bin_of(Vec3 dir_local) const;
   // The four sphere bins whose centres surround the direction's point of the
-  // square, on its side, with bilinear weights (summing to 1) in the square's
-  // coordinates: a table of values at bin centres read between them. Beyond
-  // the outermost centres (near the horizon and the square's edges) the
-  // weights clamp to the edge, never extrapolate.
+  // square, on its side, with bilinear weights in the square's coordinates: a
+  // table of values at bin centres read between them, for a quantity that
+  // vanishes at the horizon (F_i: light grazing a periodic tiling reaches
+  // none of it below its tops). Between the outermost centres and the
+  // square's edges (the horizon) the weights fall linearly to 0 there, so
+  // they sum to 1 inside the outermost centres and less beyond them; never
+  // negative, never extrapolated.
   struct Bilinear {
     int bins[4];
     float weights[4];

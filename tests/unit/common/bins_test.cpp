@@ -222,7 +222,7 @@ TEST(HemisphereBins, IndexLayoutIsRowTimesNPlusColumn) {
 // bin's centre that bin alone; any function linear in the square's
 // coordinates exactly between the outermost centres (clamped beyond them);
 // weights that sum to 1 on the direction's own side.
-TEST(HemisphereBins, BilinearReadBetweenCentresIsExactForLinearTables) {
+TEST(HemisphereBins, BilinearReadBetweenCentresIsExactForLinearTablesAndVanishesAtTheHorizon) {
   for (int n : kSizes) {
     const HemisphereBins bins(n);
     std::vector<double> table(size_t(bins.sphere_count()));
@@ -254,9 +254,17 @@ TEST(HemisphereBins, BilinearReadBetweenCentresIsExactForLinearTables) {
           EXPECT_EQ(w.bins[c] / bins.count(), int(side));
           got += double(w.weights[c]) * table[size_t(w.bins[c])];
         }
+        // Inside the outermost centres the table itself; beyond them its value
+        // at the nearest centre, falling linearly to 0 at the square's edge.
         const double lo = 0.5 / n, hi = 1 - 0.5 / n;
-        EXPECT_NEAR(got, linear(std::clamp(s, lo, hi), std::clamp(t, lo, hi), int(side)), 1e-3)
+        const auto edge = [n](double x) { return std::min(1.0, 2.0 * n * std::min(x, 1 - x)); };
+        EXPECT_NEAR(got, linear(std::clamp(s, lo, hi), std::clamp(t, lo, hi), int(side)) * edge(s) * edge(t), 1e-3)
             << "N = " << n << " at " << s << ", " << t;
+      }
+      for (const float azimuth : {0.0f, 0.7f, 2.0f, 4.5f}) {  // on the horizon itself nothing is read
+        const Vec3 d(std::cos(azimuth), std::sin(azimuth), side == Side::kBack ? -1e-7f : 0.0f);
+        const HemisphereBins::Bilinear w = bins.sphere_bilinear(d);
+        for (int c = 0; c < 4; ++c) EXPECT_NEAR(w.weights[c], 0.0f, 1e-5f) << "N = " << n << " azimuth " << azimuth;
       }
     }
   }

@@ -1120,6 +1120,68 @@ TEST(GatherVirtual, LitWallOfEverySampleMatchesTheExplicitPathTracer) {
   fs::remove_all(dir);
 }
 
+// Proves F_i read between the bins' centres falls to 0 at the horizon, as the
+// light a periodic tiling lets into its grooves does: a brick wall (8 x 8
+// bins) lit by a lamp standing at its side, 1 to 18 degrees above the wall's
+// plane and across its vertical joints, against the explicit path tracer,
+// column by column of the image (each column's sum over its rows; a joint
+// is a column or two). With the weights clamped to the outermost centres
+// (7 degrees up at 8 x 8 bins) the light below them read F_i at 7 degrees,
+// and the joint columns read +12% to +31% (the full pack:
+// +24..+35%); now +6..+10% at the worst joints (the nearest column 1.8%
+// under its bound of 8% plus four standard errors). What remains is the joints that run along the
+// light (rows of the image, not checked): F_i's peak when the light runs
+// straight down a groove lies between two bins' centres.
+TEST(GatherVirtual, GrazingLightAcrossGroovesMatchesTheExplicitPathTracerInEveryColumn) {
+  if (!fs::exists(kBake)) GTEST_SKIP() << "loom-bake is not built";
+  const fs::path dir = fs::path(::testing::TempDir()) / fmt::format("loom_grazing_{}", ::getpid());
+  fs::create_directories(dir);
+  const fs::path pack = dir / "brick.btfpack";
+  std::string err;
+  ASSERT_EQ(test::run_bake(kBake, kSamples / "brick.obj", pack,
+                           "--levels 3 --bins 8 --samples 64 --max-replicas 16 --bounces 100 --microfacets 64 "
+                           "--shadow-rays 16 --form-factor-rays 256 --seed 1 --threads 2 -q",
+                           &err),
+            0)
+      << err;
+  const Scene scene = parse_or_die(fmt::format(R"({{
+    "camera": {{"eye": [0, 0, 2.4], "look_at": [0, 0, 0], "up": [0, 1, 0], "fov_y_deg": 45, "width": 128, "height": 128}},
+    "materials": {{"lamp": {{"albedo": [0, 0, 0], "emission": [20, 20, 20]}}}},
+    "textures": {{"t": {{"pack": "{}"}}}},
+    "objects": [
+      {{"type": "quad", "texture": "t", "repeat": [4, 4], "vertices": [[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]]}},
+      {{"type": "quad", "material": "lamp", "vertices": [[1.3, -0.3, 0.05], [1.3, -0.3, 0.35], [1.3, 0.3, 0.35], [1.3, 0.3, 0.05]]}}
+    ]}})", pack.string()));
+  const RadiositySolution sol = solve_or_die(scene, 1e-3, 4);
+  const auto gathered = gather_two_seeds(scene, sol, gather_options(16), 1);
+  const Traced ref = path_trace(scene, 256, 7);
+  const int w = ref.image.width(), h = ref.image.height();
+  double worst = 0, worst_excess = -1e30;
+  int worst_x = -1;
+  for (int x = 2; x < w - 2; ++x) {  // the image's outermost columns hold half joints
+    double p = 0, var = 0, g[2] = {0, 0};
+    for (int y = 0; y < h; ++y) {
+      p += luminance(ref.image.at(x, y));
+      const Rgb v = ref.variance.at(x, y);
+      var += double(v.r + v.g + v.b) / 9.0;
+      for (int k = 0; k < 2; ++k) g[k] += luminance(gathered[size_t(k)].image.at(x, y));
+    }
+    ASSERT_GT(p, 0);
+    const double ratio = 0.5 * (g[0] + g[1]) / p;
+    const double sigma = std::hypot(std::sqrt(var) / p, std::fabs(g[0] - g[1]) / 2.0 / p);
+    const double excess = std::fabs(ratio - 1) - (0.08 + 4 * sigma);
+    if (std::fabs(ratio - 1) > worst) worst = std::fabs(ratio - 1);
+    if (excess > worst_excess) {
+      worst_excess = excess;
+      worst_x = x;
+    }
+    EXPECT_LE(excess, 0) << "column " << x << ": gather / path " << ratio << " (sigma " << sigma << ")";
+  }
+  std::printf("grazing light across brick joints: worst column %.3f off, column %d nearest its bound (%.3f under)\n",
+              worst, worst_x, -worst_excess);
+  fs::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace loom::render
 
