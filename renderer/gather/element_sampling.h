@@ -8,8 +8,8 @@
 // emitter seen through a wire grid: its near parts head-on through many holes,
 // its far parts at grazing angles through few), the area mean is not the
 // fraction of the light that arrives. Here the element is cut into cells about
-// half as wide as their distance from x (1, 4 or 16), each weighted by its
-// form factor; a cell is drawn with probability proportional to it and a point
+// half as wide as their distance from x (1, 4 or 16; 16 where x's cosine
+// varies across it by more than 3 : 2), each weighted by its form factor; a cell is drawn with probability proportional to it and a point
 // uniformly inside, so the visibility's mean is weighted cell by cell the way
 // the light arrives.
 #pragma once
@@ -17,6 +17,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <limits>
 
 #include "common/math.h"
 #include "common/rng.h"
@@ -49,6 +50,21 @@ inline void element_cells(const RadiosityNode& em, const std::array<Vec3, 4>& ro
   int depth = 0;
   // 4 x 4 at most: 8 x 8 changed no region of the rooms by 0.1%.
   while (depth < 2 && width > 0.5f * distance * float(1 << depth)) ++depth;
+  // And where x's cosine toward the element varies across it by more than
+  // 3 : 2 (an element low over x's horizon: a lamp at a wall's side seen
+  // from the wall), 4 x 4 however far: uniform points inside one cell weigh
+  // its low part, whose light x's cosine all but cancels, like its high part.
+  if (depth < 2) {
+    float lo = std::numeric_limits<float>::infinity(), hi = 0;
+    for (const Vec3& c : em.corners) {
+      const Vec3 d = c - x;
+      const float len = length(d);
+      const float cosine = len > 0 ? dot(n, d) / len : 0.0f;
+      lo = std::min(lo, cosine);
+      hi = std::max(hi, cosine);
+    }
+    if (hi > 0 && lo < (2.0f / 3.0f) * hi) depth = 2;
+  }
   out.total = point_polygon_form_factor(x, n, em.corners);
   out.count = 0;
   out.weights = 0;

@@ -60,6 +60,46 @@ TEST(ElementSampling, VisibilityIsWeightedByFormFactor) {
   EXPECT_NEAR(double(uniform_visible) / kDraws, 0.5, 4 * 0.5 / std::sqrt(double(kDraws)));
 }
 
+// Proves a far element low over x's horizon is weighted by x's cosine: a
+// 0.3 x 0.3 lamp standing 2 away from a point of a floor, 1.4 to 10 degrees
+// above it, of which only the part above 0.23 is visible (as self-shadowing
+// by a periodic micro-geometry hides the lowest light first). The visible
+// fraction of its light is the visible part's form factor over the whole's
+// (exact, Lambert's formula), 0.573; points drawn by form factor must give
+// that within four standard errors plus 0.01 (what is left inside a cell:
+// measured 0.564).
+// As one cell (its width under half its distance), uniform points gave the
+// visible area's share, 0.40: gathered lamps at a wall's side read a wicker
+// wall's direct light 1.8% dark at 8 degrees and 4% at 2 to 15.
+TEST(ElementSampling, ElementLowOverTheHorizonIsWeightedByTheReceiversCosine) {
+  RadiosityNode em;
+  const std::array<Vec3, 4> corners = {Vec3(2, -0.15f, 0.05f), Vec3(2, -0.15f, 0.35f), Vec3(2, 0.15f, 0.35f),
+                                       Vec3(2, 0.15f, 0.05f)};
+  em.corners = corners;
+  init_node_geometry(em, corners);
+  const Vec3 x(0, 0, 0), n(0, 0, 1);
+  constexpr float kCut = 0.23f;
+  const std::array<Vec3, 4> upper = {Vec3(2, -0.15f, kCut), Vec3(2, -0.15f, 0.35f), Vec3(2, 0.15f, 0.35f),
+                                     Vec3(2, 0.15f, kCut)};
+  const double exact =
+      double(point_polygon_form_factor(x, n, upper)) / double(point_polygon_form_factor(x, n, em.corners));
+  ElementCells cells;
+  element_cells(em, em.corners, Vec3(2, 0, 0.2f), x, n, cells);
+  EXPECT_EQ(cells.count, 16);
+  Rng rng(12);
+  constexpr int kDraws = 200000;
+  int visible = 0;
+  for (int k = 0; k < kDraws; ++k) {
+    Vec3 y;
+    ASSERT_TRUE(point_by_form_factor(em, em.corners, cells, x, n, rng, y));
+    if (y.z > kCut) ++visible;
+  }
+  const double mean = double(visible) / kDraws, sigma = std::sqrt(mean * (1 - mean) / kDraws);
+  std::printf("lamp low over the horizon, visible above %.2f: by form factor %.4f, exact %.4f (sigma %.4f), by area %.4f\n",
+              double(kCut), mean, exact, sigma, (0.35 - double(kCut)) / 0.3);
+  EXPECT_NEAR(mean, exact, 0.01 + 4 * sigma);
+}
+
 // Proves a far element stays one cell (its own form factor, uniform points),
 // the total is the element's exact form factor however it is cut, and the
 // cells' weights sum to it within the disk formula's few percent.
