@@ -193,12 +193,12 @@ std::string room(const std::string& camera, const std::string& texture, const st
 // torus, when they entered it only where they met the base mesh: outlines
 // -0.5% / -2.5% / +0.3% / -3.0%, the wicker torus's quarters -3.3%, -0.2%,
 // -2.4%, +0.2% (with the slab tops -1.4%, -0.2%, +1.3%, +1.0%). The
-// cylinders' quarters: brick +1.1%, +0.5%, -0.6%, +0.1% (+4.2% in the first
-// before F_i fell to 0 at the horizon); wicker -6.1%, +0.1%, -5.6%, -1.5%
-// (-3.7% and -3.3% before): its left quarters, where the lamp's light grazes
-// the surface, carry the wicker's F_i shortfall under grazing light
-// (docs/design.md §6.3), so the wicker is held to 4% plus four standard
-// errors, not 2%.
+// cylinders' quarters: brick +1.5%, +0.6%, -0.7%, +0.4% (+4.2% in the first
+// before F_i fell to 0 at the horizon); wicker -2.1%, +2.2%, -3.4%, +0.9%
+// (-3.7%, +1.1%, -3.3%, +0.3% before that and the low lamp's cells,
+// docs/design.md §6.3): its left quarters, where the lamp's light grazes the
+// surface, are not understood yet, so the wicker is held to 4% plus four
+// standard errors, not 2%.
 TEST(GatherMesh, CylinderAndTorusMatchTheExplicitPathTracer) {
   REQUIRE_FIXTURE();
   constexpr int kW = 96, kH = 72;
