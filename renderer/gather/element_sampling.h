@@ -9,9 +9,10 @@
 // its far parts at grazing angles through few), the area mean is not the
 // fraction of the light that arrives. Here the element is cut into cells about
 // half as wide as their distance from x (1, 4 or 16; 16 where x's cosine
-// varies across it by more than 3 : 2), each weighted by its form factor; a cell is drawn with probability proportional to it and a point
-// uniformly inside, so the visibility's mean is weighted cell by cell the way
-// the light arrives.
+// varies across it by more than 3 : 2), each weighted by its form factor; a
+// cell is drawn with probability proportional to it and a point uniformly
+// inside, so the visibility's mean is weighted cell by cell the way the light
+// arrives.
 #pragma once
 
 #include <algorithm>

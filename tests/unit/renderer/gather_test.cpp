@@ -1127,11 +1127,11 @@ TEST(GatherVirtual, LitWallOfEverySampleMatchesTheExplicitPathTracer) {
 // column by column of the image (each column's sum over its rows; a joint
 // is a column or two). With the weights clamped to the outermost centres
 // (7 degrees up at 8 x 8 bins) the light below them read F_i at 7 degrees,
-// and the joint columns read +12% to +31% (the full pack:
-// +24..+35%); now +6..+10% at the worst joints (the nearest column 1.8%
-// under its bound of 8% plus four standard errors). What remains is the joints that run along the
-// light (rows of the image, not checked): F_i's peak when the light runs
-// straight down a groove lies between two bins' centres.
+// and the joint columns read +12% to +31% (the full pack: +24..+35%); now
+// +6..+11% at the worst joints (the nearest column 2.1% under its bound of
+// 8% plus four standard errors). What remains is the joints that run along
+// the light (rows of the image, not checked): F_i's peak when the light
+// runs straight down a groove lies between two bins' centres.
 TEST(GatherVirtual, GrazingLightAcrossGroovesMatchesTheExplicitPathTracerInEveryColumn) {
   if (!fs::exists(kBake)) GTEST_SKIP() << "loom-bake is not built";
   const fs::path dir = fs::path(::testing::TempDir()) / fmt::format("loom_grazing_{}", ::getpid());
