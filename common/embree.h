@@ -80,6 +80,8 @@ class RayScene {
   bool occluded(const Ray& ray) const;
 
   void* native() const { return scene_; }
+  // The device it was built on: more scenes may share it.
+  const std::shared_ptr<RayDevice>& device() const { return device_; }
 
  private:
   std::shared_ptr<RayDevice> device_;

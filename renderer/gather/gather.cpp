@@ -83,9 +83,7 @@ Status Gatherer::open() {
       top_patch_.push_back(p);
     }
     if (!top_patch_.empty()) {
-      auto device = RayDevice::create();
-      if (!device) return device.status();
-      tops_ = std::make_unique<RayScene>(*device);
+      tops_ = std::make_unique<RayScene>(patches_.rays().device());
       auto id = tops_->add_triangles(positions, indices);
       if (!id) return id.status();
       LOOM_RETURN_IF_ERROR(tops_->commit());

@@ -33,6 +33,7 @@ namespace {
 // it behind the ray, which then sees the sample from inside.
 struct SlabSpan {
   float t_entry = 0, t_exit = 0;
+  float t_base = 0;  // where the ray meets the surface itself (height 0)
   TraceEnd far_face = TraceEnd::kExitBack;
 };
 bool slab_span(Vec3 origin, Vec3 n, float s, const PeriodicTracer& micro, const Ray& ray, SlabSpan& span) {
@@ -45,6 +46,7 @@ bool slab_span(Vec3 origin, Vec3 n, float s, const PeriodicTracer& micro, const 
   const float exit_z = dh < 0 ? micro.z_min() - pad : micro.z_max() + pad;
   span.t_entry = std::max((entry_z - h0) / dh, std::max(ray.tmin, 0.0f));
   span.t_exit = (exit_z - h0) / dh;
+  span.t_base = -h0 / dh;
   span.far_face = dh < 0 ? TraceEnd::kExitBack : TraceEnd::kExitFront;
   return true;
 }
@@ -131,15 +133,16 @@ MeshWalk walk_mesh(const PatchScene& scene, uint32_t patch, const PeriodicTracer
     }
     int edge = -1;
     const float to_side = t.distance_to_side(a, d, edge, came_through);
-    const PeriodicHit h = visibility_only ? PeriodicHit{} : micro.trace(a, d, to_side);
-    TraceEnd end = h.end;
+    PeriodicHit h;
     if (visibility_only) {
       const PeriodicTracer::Visibility v = micro.visibility(a, d, to_side);
-      end = v.end;
-      out.queries += v.queries;
+      h.end = v.end;
+      h.queries = v.queries;
     } else {
-      out.queries += h.queries;
+      h = micro.trace(a, d, to_side);
     }
+    out.queries += h.queries;
+    const TraceEnd end = h.end;
     if (end != TraceEnd::kExitSide) {
       out.end = end;
       if (end == TraceEnd::kHit && !visibility_only) {
@@ -196,11 +199,8 @@ VirtualHit trace_virtual(const TriangleSlab& slab, const PeriodicTracer& micro, 
   const Vec3 entry = ray.origin + ray.dir * span.t_entry;
   uint32_t start = slab.patch;
   if (!slab.tri().contains(slab.to_texture(entry))) {
-    const float h0 = dot(ray.origin - slab.origin(), slab.normal());
-    const float dh = dot(ray.dir, slab.normal());
-    const float t_base = -h0 / dh;
-    const Vec3 base = ray.origin + ray.dir * t_base;
-    const float back = t_base - span.t_entry;
+    const Vec3 base = ray.origin + ray.dir * span.t_base;
+    const float back = span.t_base - span.t_entry;
     start = back > 0 ? locate_on_mesh(slab.scene, slab.patch, base, -ray.dir, back)
                      : locate_on_mesh(slab.scene, slab.patch, base, ray.dir, -back);
   }

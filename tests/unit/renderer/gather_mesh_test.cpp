@@ -48,10 +48,7 @@ const MeshFixture& fixture() {
     for (const char* name : {"brick", "wicker"}) {
       std::string err;
       if (test::run_bake(loom::test::kBakeProgram, kSamples / (std::string(name) + ".obj"),
-                         r.dir / (std::string(name) + ".btfpack"),
-                         "--levels 3 --bins 8 --samples 64 --max-replicas 16 --bounces 100 --microfacets 64 "
-                         "--shadow-rays 16 --form-factor-rays 16 --seed 1 --threads 2 -q",
-                         &err) != 0) {
+                         r.dir / (std::string(name) + ".btfpack"), test::test_bake_options(8, 16), &err) != 0) {
         r.error = err;
         return r;
       }

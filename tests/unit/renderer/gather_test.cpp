@@ -68,9 +68,7 @@ struct Packs {
 
 // The tests' bake settings (small and fast), plus `extra`.
 int run_bake(const fs::path& sample, const fs::path& out, const std::string& extra, std::string* err) {
-  return test::run_bake(kBake, sample, out,
-                        std::string("--levels 3 --bins 4 --samples 64 --max-replicas 16 --bounces 100 --microfacets 64 "
-                                    "--shadow-rays 16 --form-factor-rays 16 --seed 1 --threads 2 -q ") + extra, err);
+  return test::run_bake(kBake, sample, out, test::test_bake_options(4, 16) + extra, err);
 }
 
 const Packs& packs() {
@@ -1085,12 +1083,7 @@ TEST(GatherVirtual, LitWallOfEverySampleMatchesTheExplicitPathTracer) {
     const bool level_set = std::string(name) == "pebbles";
     std::string err;
     if (level_set)  // 8 x 8 bins, loom-bake's default: 4 x 4 leave F_i's bins too coarse (above)
-      ASSERT_EQ(test::run_bake(kBake, pebbles, pack,
-                               "--levels 3 --bins 8 --samples 64 --max-replicas 16 --bounces 100 --microfacets 64 "
-                               "--shadow-rays 16 --form-factor-rays 16 --seed 1 --threads 2 -q",
-                               &err),
-                0)
-          << err;
+      ASSERT_EQ(test::run_bake(kBake, pebbles, pack, test::test_bake_options(8, 16), &err), 0) << err;
     else
       ASSERT_EQ(run_bake(kSamples / (std::string(name) + ".obj"), pack, "", &err), 0) << err;
     for (const float elevation : {60.0f, 25.0f}) {
@@ -1138,12 +1131,7 @@ TEST(GatherVirtual, GrazingLightAcrossGroovesMatchesTheExplicitPathTracerInEvery
   fs::create_directories(dir);
   const fs::path pack = dir / "brick.btfpack";
   std::string err;
-  ASSERT_EQ(test::run_bake(kBake, kSamples / "brick.obj", pack,
-                           "--levels 3 --bins 8 --samples 64 --max-replicas 16 --bounces 100 --microfacets 64 "
-                           "--shadow-rays 16 --form-factor-rays 256 --seed 1 --threads 2 -q",
-                           &err),
-            0)
-      << err;
+  ASSERT_EQ(test::run_bake(kBake, kSamples / "brick.obj", pack, test::test_bake_options(8, 256), &err), 0) << err;
   const Scene scene = parse_or_die(fmt::format(R"({{
     "camera": {{"eye": [0, 0, 2.4], "look_at": [0, 0, 0], "up": [0, 1, 0], "fov_y_deg": 45, "width": 128, "height": 128}},
     "materials": {{"lamp": {{"albedo": [0, 0, 0], "emission": [20, 20, 20]}}}},

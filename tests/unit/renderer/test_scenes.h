@@ -91,6 +91,14 @@ inline int count_bad_leaves(const RadiositySolution& sol) {
   return bad;
 }
 
+// The small test packs' bake options (3 levels, a few samples, quick), with
+// `bins` per axis and `form_factor_rays`.
+inline std::string test_bake_options(int bins, int form_factor_rays) {
+  return fmt::format("--levels 3 --bins {} --samples 64 --max-replicas 16 --bounces 100 --microfacets 64 "
+                     "--shadow-rays 16 --form-factor-rays {} --seed 1 --threads 2 -q ",
+                     bins, form_factor_rays);
+}
+
 // Runs the loom-bake binary `bake` on `sample` into `out` with `options`
 // (its output kept in OUT.log, returned in *log); the exit status, -1 when it
 // did not exit normally.
