@@ -79,8 +79,19 @@ bool RadiositySolver::refine_into(uint32_t receiver, Link link, double threshold
       return true;
     }
   }
+  if (varies_over_children(receiver, link)) {
+    const auto first = uint32_t(nodes_[receiver].first_child);
+    for (uint32_t c = 0; c < 4; ++c) refine_into(first + c, make_link(first + c, link.emitter), threshold);
+    return true;
+  }
   links[receiver].push_back(link);
   return false;
+}
+
+bool RadiositySolver::varies_over_children(uint32_t receiver, const Link& link) const {
+  if (nodes_[receiver].first_child < 0) return false;
+  const auto [lo, hi] = std::minmax_element(link.share.begin(), link.share.end());
+  return *hi - *lo > kShareSpread;
 }
 
 // Re-checks every link against the oracle with the current radiances.
@@ -92,7 +103,8 @@ bool RadiositySolver::refine_all(double threshold) {
     std::vector<Link> old;
     old.swap(links[n]);
     for (const Link& link : old) {
-      if (needs_refinement(n, link, threshold) && (splittable(n) || splittable(link.emitter)))
+      if ((needs_refinement(n, link, threshold) && (splittable(n) || splittable(link.emitter))) ||
+          varies_over_children(n, link))
         refined |= refine_into(n, link, threshold);
       else
         links[n].push_back(link);

@@ -93,6 +93,7 @@ class RadiositySolver {
   // Adds `link` to `receiver`, or replaces it by finer links while the oracle asks;
   // the larger element is split. Returns whether anything was refined.
   bool refine_into(uint32_t receiver, Link link, double threshold);
+  bool varies_over_children(uint32_t receiver, const Link& link) const;
   // Re-checks every link against the oracle with the current radiances.
   bool refine_all(double threshold);
 
