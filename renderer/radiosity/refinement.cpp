@@ -79,7 +79,7 @@ bool RadiositySolver::refine_into(uint32_t receiver, Link link, double threshold
       return true;
     }
   }
-  if (varies_over_children(receiver, link)) {
+  if (varies_over_children(receiver, link, threshold)) {
     const auto first = uint32_t(nodes_[receiver].first_child);
     for (uint32_t c = 0; c < 4; ++c) refine_into(first + c, make_link(first + c, link.emitter), threshold);
     return true;
@@ -88,10 +88,23 @@ bool RadiositySolver::refine_into(uint32_t receiver, Link link, double threshold
   return false;
 }
 
-bool RadiositySolver::varies_over_children(uint32_t receiver, const Link& link) const {
-  if (nodes_[receiver].first_child < 0) return false;
+// A link whose transfer differs much between the receiver's quadrants, held by
+// a receiver that has children anyway, moves onto them: the bilinear push-down
+// through four quadrant shares cannot follow a transfer that falls to nothing
+// within one quadrant (an emitter beside the receiver at a hinge, seen edge-on),
+// and pushed the children beside the emitter light that belongs elsewhere. No
+// element is split for it, so it costs links, not leaves; it is skipped for a
+// link too weak to matter: under kMoveDownPower of the refinement bound, or
+// under kMoveDownShare of the irradiance the receiver gathers in all.
+bool RadiositySolver::varies_over_children(uint32_t receiver, const Link& link, double threshold) const {
+  const Node& node = nodes_[receiver];
+  if (node.first_child < 0) return false;
   const auto [lo, hi] = std::minmax_element(link.share.begin(), link.share.end());
-  return *hi - *lo > kShareSpread;
+  if (!(*hi - *lo > kShareSpread)) return false;
+  const double power = link_power(receiver, link);
+  if (!(power > kMoveDownPower * threshold)) return false;
+  const double received = double(node.irradiance[0].max_component() + node.irradiance[1].max_component());
+  return !(power < kMoveDownShare * received * double(node.area));
 }
 
 // Re-checks every link against the oracle with the current radiances.
@@ -104,7 +117,7 @@ bool RadiositySolver::refine_all(double threshold) {
     old.swap(links[n]);
     for (const Link& link : old) {
       if ((needs_refinement(n, link, threshold) && (splittable(n) || splittable(link.emitter))) ||
-          varies_over_children(n, link))
+          varies_over_children(n, link, threshold))
         refined |= refine_into(n, link, threshold);
       else
         links[n].push_back(link);

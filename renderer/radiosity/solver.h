@@ -93,7 +93,9 @@ class RadiositySolver {
   // Adds `link` to `receiver`, or replaces it by finer links while the oracle asks;
   // the larger element is split. Returns whether anything was refined.
   bool refine_into(uint32_t receiver, Link link, double threshold);
-  bool varies_over_children(uint32_t receiver, const Link& link) const;
+  // Whether `link` moves onto its receiver's existing children (its shares
+  // spread by more than kShareSpread and it carries light that matters).
+  bool varies_over_children(uint32_t receiver, const Link& link, double threshold) const;
   // Re-checks every link against the oracle with the current radiances.
   bool refine_all(double threshold);
 

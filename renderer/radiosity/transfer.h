@@ -48,6 +48,11 @@ struct RadiosityLink {
 // The oracle's variation rule (RadiositySolver::needs_refinement).
 inline constexpr float kShareSpread = 0.5f;
 inline constexpr double kShareSpreadPower = 0.1;
+// A link whose shares spread so, at a receiver with children, moves onto them
+// (RadiositySolver::varies_over_children) unless it carries under this much of
+// the refinement bound, or under this share of the receiver's irradiance.
+inline constexpr double kMoveDownPower = 1e-3;
+inline constexpr double kMoveDownShare = 0.01;
 
 // Links between elements whose depths sum to less than this are refined on their
 // unoccluded transfer when no visibility ray gets through.

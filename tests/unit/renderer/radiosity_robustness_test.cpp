@@ -309,21 +309,18 @@ TEST(RadiosityRobustness, EmitterTouchingItsReceiverStaysBelowAHemisphere) {
   }
 }
 
-// KNOWN FAILURE (run with --gtest_also_run_disabled_tests). Proves the pointwise
-// physical bound at a 90 degree hinge: a point at distance s from a perpendicular
-// half-plane of radiance Le receives pi Le (1 - s / sqrt(s^2 + h^2)) / 2 <= pi Le / 2
-// (the half-plane's form factor is below 1/2), so no floor leaf may exceed 0.5 pi Le.
-// The solver gives 0.451 pi Le at max_depth 3, 0.5001 at 6 and 0.520 at 9 (eps
-// 1e-4; 0.54 and 0.60 when a leaf got its ancestors' quadrant means, 0.64 before
-// links carried shares at all), while the floor's mean stays right (0.2002
-// against 0.2000). What is left comes from links held by coarse ancestors whose
-// emitter stands next to the hinge but beside the leaf: their form factor falls
-// to 0 at the hinge (the emitter is seen edge-on) over a length shorter than the
-// ancestor, which no bilinear over its quadrants follows. Each such link carries
-// under a millionth of the emitted power, so neither rule of the oracle refines
-// it; a rule relative to the receiver's own irradiance (tried) refines leaves
-// still nearer the hinge, whose error is larger (0.54 to 0.58 at max_depth 9).
-TEST(RadiosityRobustness, DISABLED_EmitterAtAHingeStaysBelowAHalfPlane) {
+// Proves the pointwise physical bound at a 90 degree hinge: a point at distance s
+// from a perpendicular half-plane of radiance Le receives
+// pi Le (1 - s / sqrt(s^2 + h^2)) / 2 <= pi Le / 2 (the half-plane's form factor
+// is below 1/2), so no floor leaf may exceed 0.5 pi Le. Links held by coarse
+// floor nodes from lamp elements next to the hinge but beside the leaf fall to 0
+// at the hinge (the emitter seen edge-on) within one quadrant, which no bilinear
+// through four quadrant shares follows; each carries under a millionth of the
+// emitted power, so the power oracle leaves it coarse. The solver gave 0.5001
+// pi Le at max_depth 6 and 0.520 at 9 while they were pushed down that way;
+// since such links move onto the children their receiver has anyway
+// (RadiositySolver::varies_over_children): 0.4944 and 0.4979.
+TEST(RadiosityRobustness, EmitterAtAHingeStaysBelowAHalfPlane) {
   for (const int depth : {3, 6, 9}) {
     const TouchingResult r = solve_touching(false, depth);
     std::printf("hinge, max_depth %d: %zu floor leaves, worst E / (pi Le) = %.4f (bound 0.5), mean %.4f\n", depth,
@@ -339,7 +336,8 @@ TEST(RadiosityRobustness, DISABLED_EmitterAtAHingeStaysBelowAHalfPlane) {
 // points; nothing occludes, the emitter's albedo is 0). Before the push-down
 // carried each link's quadrant shares on as a bilinear field, a leaf got its
 // ancestor's quadrant mean: the worst leaf read +8.8% at max_depth 6 (+20% at
-// 9); measured since: +1.6% (+4.7% at 9, the hinge test above).
+// 9); +1.6% after it, and 1.1% since links that vary across a receiver with
+// children move onto them (the hinge test above).
 TEST(RadiosityRobustness, HingeLeavesMatchTheirExactFormFactor) {
   const Scene scene = parse_or_die(touching_scene(false));
   RadiosityOptions o = robust_options(1e-4);
@@ -373,7 +371,7 @@ TEST(RadiosityRobustness, HingeLeavesMatchTheirExactFormFactor) {
               "(leaf centre x = %.4f)\n",
               leaves, worst, worst_x);
   ASSERT_GT(leaves, 100u);
-  EXPECT_LE(worst, 0.02);
+  EXPECT_LE(worst, 0.013);
 }
 
 // ---------------------------------------------------------------------------
