@@ -55,7 +55,13 @@ struct GatherScratch {
 
 // Gathering cells split a leaf by a quadtree on a grid of 2^kMaxCellDepth
 // finest cells a side; a cell is interpolated bilinearly between its corners.
-inline constexpr int kMaxCellDepth = 3;
+// A plain leaf (two values a point) splits down to the grid: beside a contact
+// (a lamp hanging 1 cm under the ceiling) its light recovers from the half
+// hidden at the contact line within a few centimetres, which 1/8 of a leaf
+// interpolated linearly (GatherPlain.LightBesideAContactEdgeFollowsTheExactProfile).
+// A directional leaf's cells, a value per bin, stop at kTexturedCellDepth.
+inline constexpr int kMaxCellDepth = 5;
+inline constexpr int kTexturedCellDepth = 3;
 // An element is refined when what it brings times its children's spread of
 // radiance exceeds this fraction of the leaf's eps-gather bound.
 inline constexpr float kSpreadFraction = 0.05f;

@@ -220,7 +220,7 @@ LeafGather Gatherer::build_leaf(uint32_t id, GatherCounters& counters) const {
     return t;
   };
   // Cells are kept to a few MiB a leaf for packs with many bins.
-  const int depth = per <= 512 ? kMaxCellDepth : (per <= 2048 ? 1 : 0);
+  const int depth = per <= 2 ? kMaxCellDepth : per <= 512 ? kTexturedCellDepth : (per <= 2048 ? 1 : 0);
   const int smallest = grid >> depth;
   g.cells.push_back(GatherCell{0, 0, grid, -1, {0, 1, 2, 3}});
   for (size_t c = 0; c < g.cells.size(); ++c) {

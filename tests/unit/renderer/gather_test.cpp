@@ -29,6 +29,7 @@
 #include "renderer/camera.h"
 #include "renderer/gather/gather.h"
 #include "renderer/path_tracer.h"
+#include "renderer/radiosity/form_factor.h"
 #include "renderer/radiosity/radiosity.h"
 #include "renderer/render_scene.h"
 #include "tests/unit/renderer/render_checks.h"
@@ -352,6 +353,76 @@ std::vector<FloorPoint> floor_points(const SceneCamera& camera, int width, int h
 Vec2 rect_uv(const QuadSpec& q, Vec3 p) {
   const Vec3 a = q.v[1] - q.v[0], b = q.v[3] - q.v[0], d = p - q.v[0];
   return {dot(d, a) / dot(a, a), dot(d, b) / dot(b, b)};
+}
+
+// A black plate hanging h = 0.01 over a grey floor (albedo 0.5) covers x < 0,
+// under a 2 x 2 lamp (Le 1) at H = 0.5 facing down: a floor point at distance d
+// beside the plate's edge sees the lamp where x >= d (1 - H / h) (the rays
+// through the plate's edge), so its exact radiance is 0.5 Le F(lamp clipped
+// there) by Lambert's formula: half the lamp at the edge, all of it 2 cm away.
+// Every pixel column of a strip 0 < x < 0.1 seen from above must match that
+// within half of eps_gather plus 1% of noise: a gathering cell splits wherever
+// its centre departs from its corners' mean by more than eps_gather of the
+// leaf's light, so a bilinear cell that stays errs by about half of that at
+// most. Measured 4.7% at eps_gather 0.1, 1.5% at 0.03, both 5 mm from the edge.
+// Regression: cells stopped at 1/8 of a leaf, so the leaf corner on the contact
+// line (half its light hidden) was interpolated linearly across centimetres:
+// 12.4% and 13.3% (the dark strip beside the Fig. 7 room's ceiling lamp).
+TEST(GatherPlain, LightBesideAContactEdgeFollowsTheExactProfile) {
+  constexpr float kH = 0.5f, kPlate = 0.01f;
+  std::vector<QuadSpec> q;
+  q.push_back(facing(mat("floor"), {-1, 0, -1}, {1, 0, -1}, {1, 0, 1}, {-1, 0, 1}, {0, 1, 0}));
+  q.push_back(facing(mat("black"), {-1, kPlate, -1}, {0, kPlate, -1}, {0, kPlate, 1}, {-1, kPlate, 1}, {0, 1, 0}));
+  q.push_back(facing(mat("lamp"), {-1, kH, -1}, {1, kH, -1}, {1, kH, 1}, {-1, kH, 1}, {0, 0, 0}));
+  constexpr int kSize = 48;
+  const Scene scene = parse_or_die(scene_text(
+      camera_json({0.05f, 0.3f, 0}, {0.05f, 0, 0}, 22.6f, kSize, {0, 0, 1}),
+      R"("floor": {"albedo": [0.5, 0.5, 0.5]}, "black": {"albedo": [0, 0, 0]}, "lamp": {"albedo": [0, 0, 0], "emission": [1, 1, 1]})",
+      "", q));
+  const RadiositySolution sol = solve_or_die(scene, 1e-3);
+  for (const double eps_gather : {0.1, 0.03}) {
+  GatherOptions o = gather_options(16);
+  o.eps_gather = eps_gather;
+  const Gathered g = gather(scene, sol, o);
+  // The exact radiance over each pixel, at 4 x 4 points of it (the profile is
+  // steep for a pixel's width next to the edge).
+  const PinholeCamera camera(scene.camera, kSize, kSize);
+  auto exact_at = [&](float px, float py, float& d) {
+    const Ray r = camera.ray(px, py);
+    const Vec3 p = r.origin + r.dir * (-r.origin.y / r.dir.y);
+    d = p.x;
+    const float cut = std::max(-1.0f, d * (1 - kH / kPlate));
+    const std::array<Vec3, 4> lit = {Vec3{cut, kH, -1}, Vec3{1, kH, -1}, Vec3{1, kH, 1}, Vec3{cut, kH, 1}};
+    return 0.5 * double(point_polygon_form_factor(p, Vec3{0, 1, 0}, lit));
+  };
+  double worst = 0, worst_d = 0;
+  int columns = 0;
+  for (int x = 0; x < kSize; ++x) {
+    double sum = 0, exact = 0;
+    float d = 0, nearest = 1;
+    for (int y = kSize / 4; y < 3 * kSize / 4; ++y) {
+      sum += luminance(g.image.at(x, y));
+      for (int j = 0; j < 4; ++j)
+        for (int i = 0; i < 4; ++i) {
+          exact += exact_at(float(x) + (float(i) + 0.5f) / 4, float(y) + (float(j) + 0.5f) / 4, d) / 16;
+          nearest = std::min(nearest, d);
+        }
+    }
+    // Whole pixels of floor only (not the plate's top).
+    if (nearest < 0.0005f) continue;
+    ++columns;
+    const double error = std::fabs(sum / exact - 1.0);
+    if (error > worst) {
+      worst = error;
+      worst_d = double(nearest);
+    }
+  }
+  std::printf("floor beside a plate 1 cm over it, eps_gather %g: %d columns, worst error against the exact profile %.4f at d = "
+              "%.4f\n",
+              eps_gather, columns, worst, worst_d);
+  ASSERT_GT(columns, 30);
+  EXPECT_LT(worst, 0.5 * eps_gather + 0.01);
+  }
 }
 
 // ---------------------------------------------------------------------------
