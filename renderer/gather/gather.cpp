@@ -8,6 +8,7 @@
 #include <map>
 
 #include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
 
 #include "common/interrupt.h"
 #include "formats/micro_geometry.h"
@@ -178,9 +179,27 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
     return s;
   });
   const Timer timer;
+  // Emitters seen directly by the camera: a pixel across an emitter's outline
+  // (a lamp's edge, 1000 times brighter than the ceiling beside it) would
+  // carry the noise of its spp samples' coverage of the emitter, most of a
+  // room's relative MSE at 9 spp. What the pixel corners see decides which
+  // pixels are across an outline (geometry alone, not the pixel's samples,
+  // so either estimate is unbiased); in those, kEdgeEmissionRays stratified
+  // rays that only look for a directly seen emitter estimate its emission,
+  // and the gathering samples add only what the emitter reflects.
+  const size_t lattice_w = size_t(width) + 1;
+  std::vector<int64_t> corner_emitter(lattice_w * (size_t(height) + 1), -1);
+  tbb::parallel_for(0, height + 1, [&](int y) {
+    for (int x = 0; x <= width; ++x)
+      gatherer.emission_seen(camera.ray(float(x), float(y)), spread,
+                             corner_emitter[size_t(y) * lattice_w + size_t(x)]);
+  });
+  const int edge_grid = int(std::lround(std::sqrt(double(kEdgeEmissionRays))));
   const FilmLoop loop{options.seed, options.threads, options.progress, "gathering"};
   LOOM_RETURN_IF_ERROR(render_tiles(image, loop, [&](int x, int y, Rng& rng) {
     GatherScratch& scratch = scratch_of.local();
+    const int64_t* c = &corner_emitter[size_t(y) * lattice_w + size_t(x)];
+    const bool outline = c[0] != c[1] || c[0] != c[lattice_w] || c[0] != c[lattice_w + 1];
     Rgb sum(0.0f);
     for (int s = 0; s < options.spp; ++s) {
       if ((s & 255) == 255 && interrupted()) break;  // a pixel of very many samples
@@ -193,10 +212,24 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
       }
       const Ray ray = camera.ray(float(x) + std::min(jx, 0x1.fffffep-1f), float(y) + std::min(jy, 0x1.fffffep-1f));
       ++scratch.counters.camera;
-      const Rgb value = gatherer.radiance(ray, spread, 0, rng, scratch);
+      const Rgb value = gatherer.radiance(ray, spread, 0, rng, scratch, !outline);
       if (is_finite(value)) sum += Rgb(std::max(value.r, 0.0f), std::max(value.g, 0.0f), std::max(value.b, 0.0f));
     }
-    return sum / float(options.spp);
+    Rgb pixel = sum / float(options.spp);
+    if (outline) {
+      Rgb emitted(0.0f);
+      for (int s = 0; s < edge_grid * edge_grid; ++s) {
+        const float jx = (float(s % edge_grid) + rng.uniform()) / float(edge_grid);
+        const float jy = (float(s / edge_grid) + rng.uniform()) / float(edge_grid);
+        int64_t emitter = -1;
+        emitted += gatherer.emission_seen(
+            camera.ray(float(x) + std::min(jx, 0x1.fffffep-1f), float(y) + std::min(jy, 0x1.fffffep-1f)), spread,
+            emitter);
+        ++scratch.counters.emission;
+      }
+      pixel += emitted / float(edge_grid * edge_grid);
+    }
+    return pixel;
   }));
   const double seconds = timer.seconds();
 
@@ -210,6 +243,7 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
     total.gathering += s.counters.gathering;
     total.vertex += s.counters.vertex;
     total.self_shadow += s.counters.self_shadow;
+    total.emission += s.counters.emission;
     for (size_t t = 0; t < use.size(); ++t) {
       for (size_t l = 0; l < use[t].level_weight.size(); ++l) use[t].level_weight[l] += s.use[t].level_weight[l];
       use[t].virtual_weight += s.use[t].virtual_weight;
@@ -217,8 +251,8 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
       use[t].finest = std::min(use[t].finest, s.use[t].finest);
     }
   }
-  const uint64_t rays =
-      total.camera + total.behind + total.virtual_queries + total.gathering + total.vertex + total.self_shadow;
+  const uint64_t rays = total.camera + total.behind + total.virtual_queries + total.gathering + total.vertex +
+                        total.self_shadow + total.emission + uint64_t(corner_emitter.size());
   stats.set("time/gather/render_s", seconds);
   stats.set("time/gather/leaf_build_thread_s", gatherer.build_seconds());
   stats.set("rays/gather/camera", total.camera);
@@ -227,6 +261,7 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
   stats.set("rays/gather/gathering", total.gathering);
   stats.set("rays/gather/vertex", total.vertex);
   stats.set("rays/gather/self_shadow", total.self_shadow);
+  stats.set("rays/gather/emission", total.emission + uint64_t(corner_emitter.size()));
   stats.set("rays/total", rays);
   stats.set("rays_per_second", seconds > 0 ? double(rays) / seconds : 0.0);
   stats.set("samples/per_pixel", options.spp);

@@ -81,6 +81,9 @@ inline constexpr int kMaxVertexRays = 64;
 inline constexpr int kMaxVariancePoints = 64;
 // Elements a leaf may gather from (refinement stops accepting beyond).
 inline constexpr int kMaxGatherElements = 1 << 16;
+// Rays (a square number, stratified) per pixel across a directly seen
+// emitter's outline that estimate its emission (render_gather).
+inline constexpr int kEdgeEmissionRays = 64;
 
 // Renders `solution` (solved from `scene`, textured form) as the camera sees
 // it. Fills `stats` with time/gather/{render,leaf_build}_s, rays/gather/...

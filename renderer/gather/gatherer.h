@@ -35,6 +35,7 @@ inline constexpr float kCornerInset = 1e-3f;
 struct GatherCounters {
   uint64_t camera = 0, behind = 0, virtual_queries = 0, gathering = 0, vertex = 0;
   uint64_t self_shadow = 0;  // Embree queries of virtual ray tracing's occlusion rays
+  uint64_t emission = 0;     // camera rays that only look for directly seen emitters
 };
 
 // Which levels a texture was shaded at, weighted by sub-pixel.
@@ -133,7 +134,12 @@ class Gatherer {
   // camera: rays going on behind a surface keep their origin and move tmin, so
   // a hit's t is its distance from the camera); `spread` is the sub-pixel's
   // footprint per unit distance; `depth` counts the surfaces crossed so far.
-  Rgb radiance(Ray ray, float spread, int depth, Rng& rng, GatherScratch& scratch) const;
+  // Without `emission`, a plain emitter met first (depth 0) adds only what it
+  // reflects: the caller estimates its emission apart (emitter_seen).
+  Rgb radiance(Ray ray, float spread, int depth, Rng& rng, GatherScratch& scratch, bool emission = true) const;
+  // The emission radiance() at depth 0 would add along `ray` (from the front of
+  // the plain patch it meets first), and that patch (-1: none).
+  Rgb emission_seen(const Ray& ray, float spread, int64_t& emitter) const;
 
   uint64_t leaves_built() const { return leaves_built_.load(); }
   uint64_t cache_bytes() const { return cache_bytes_.load(); }
@@ -199,7 +205,11 @@ class Gatherer {
   // (u, v) there, for its leaf.
   uint32_t patch_under(const QuadSlab& slab, uint32_t patch, Vec3 unwrapped, Vec2& uv) const;
   uint32_t patch_under(const TriangleSlab& slab, uint32_t patch, Vec3 unwrapped, Vec2& uv) const;
-  Rgb shade_plain(uint32_t patch, const Hit& hit, const Ray& ray, Rng& rng, GatherScratch& scratch) const;
+  Rgb shade_plain(uint32_t patch, const Hit& hit, const Ray& ray, Rng& rng, GatherScratch& scratch,
+                  bool emission) const;
+  // The slab top of a textured mesh triangle `ray` enters the micro-geometry
+  // at before `hit` (the patch, or -1: none), at footprint `footprint`.
+  int64_t entered_top(const Ray& ray, float spread, const Hit& hit, float& footprint) const;
 
   const Scene& scene_;
   const RadiositySolution& sol_;

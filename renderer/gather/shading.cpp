@@ -95,7 +95,8 @@ Rgb Gatherer::shade_textured(uint32_t patch, const Hit& hit, const Ray& ray, flo
   return l;
 }
 
-Rgb Gatherer::shade_plain(uint32_t patch, const Hit& hit, const Ray& ray, Rng& rng, GatherScratch& scratch) const {
+Rgb Gatherer::shade_plain(uint32_t patch, const Hit& hit, const Ray& ray, Rng& rng, GatherScratch& scratch,
+                          bool emission) const {
   const Vec2 uv = patches_.hit_uv(hit, ray);
   const uint32_t leaf_id = sol_.leaf_at(patch, uv.x, uv.y);
   const RadiosityNode& leaf = nodes_[leaf_id];
@@ -108,37 +109,56 @@ Rgb Gatherer::shade_plain(uint32_t patch, const Hit& hit, const Ray& ray, Rng& r
   });
   const int side = dot(leaf.normal, ray.dir) < 0 ? 0 : 1;
   Rgb l = (leaf.albedo * incoming[side] + leaf.transmittance * incoming[1 - side]) * kInvPi;
-  if (side == 0) l += nodes_[patch].emitted_exitance * kInvPi;
+  if (side == 0 && emission) l += nodes_[patch].emitted_exitance * kInvPi;
   return l;
 }
 
-Rgb Gatherer::radiance(Ray ray, float spread, int depth, Rng& rng, GatherScratch& scratch) const {
+int64_t Gatherer::entered_top(const Ray& ray, float spread, const Hit& hit, float& footprint) const {
+  if (!tops_) return -1;
+  // A textured mesh's slab top met first: where the footprint is below the
+  // pyramid (virtual ray tracing alone), the ray enters the micro-geometry
+  // there, over that triangle, whether or not it goes on to meet the base
+  // mesh (at an outline it need not).
+  const Hit top = tops_->intersect(ray);
+  if (!top.valid() || (hit.valid() && top.t >= hit.t)) return -1;
+  const uint32_t patch = top_patch_[top.prim_id];
+  // From the front only: a ray leaving a slab upward must not re-enter it.
+  if (dot(nodes_[patch].normal, ray.dir) >= 0) return -1;
+  footprint = footprint_tiles(patch, top.t, ray, spread);
+  const GatherTexture& tx = textures_[size_t(nodes_[patch].texture)];
+  return std::log2(1.0f / footprint) >= float(tx.levels) ? int64_t(patch) : -1;
+}
+
+Rgb Gatherer::emission_seen(const Ray& ray, float spread, int64_t& emitter) const {
+  emitter = -1;
   const Hit hit = patches_.rays().intersect(ray);
-  if (tops_) {
-    // A textured mesh's slab top met first: where the footprint is below the
-    // pyramid (virtual ray tracing alone), the ray enters the micro-geometry
-    // there, over that triangle, whether or not it goes on to meet the base
-    // mesh (at an outline it need not).
-    const Hit top = tops_->intersect(ray);
-    const uint32_t patch = top.valid() ? top_patch_[top.prim_id] : 0;
-    // From the front only: a ray leaving a slab upward must not re-enter it.
-    if (top.valid() && (!hit.valid() || top.t < hit.t) && dot(nodes_[patch].normal, ray.dir) < 0) {
-      const RadiosityNode& root = nodes_[patch];
-      const GatherTexture& tx = textures_[size_t(root.texture)];
-      const float footprint = footprint_tiles(patch, top.t, ray, spread);
-      if (std::log2(1.0f / footprint) >= float(tx.levels)) {
-        GatherTextureUse& use = scratch.use[size_t(root.texture)];
-        use.samples += 1;
-        use.virtual_weight += 1;
-        use.finest = std::min(use.finest, footprint);
-        return shade_virtual(patch, ray, spread, depth, rng, scratch);
-      }
-    }
+  float footprint = 0;
+  if (!hit.valid() || entered_top(ray, spread, hit, footprint) >= 0) return Rgb(0.0f);
+  const uint32_t patch = patches_.patch_of(hit);
+  const RadiosityNode& node = nodes_[patch];
+  if (node.texture >= 0 || node.emitted_exitance.is_black()) return Rgb(0.0f);
+  const Vec2 uv = patches_.hit_uv(hit, ray);
+  if (dot(nodes_[sol_.leaf_at(patch, uv.x, uv.y)].normal, ray.dir) >= 0) return Rgb(0.0f);
+  emitter = int64_t(patch);
+  return node.emitted_exitance * kInvPi;
+}
+
+Rgb Gatherer::radiance(Ray ray, float spread, int depth, Rng& rng, GatherScratch& scratch, bool emission) const {
+  const Hit hit = patches_.rays().intersect(ray);
+  float footprint = 0;
+  const int64_t top = entered_top(ray, spread, hit, footprint);
+  if (top >= 0) {
+    const auto patch = uint32_t(top);
+    GatherTextureUse& use = scratch.use[size_t(nodes_[patch].texture)];
+    use.samples += 1;
+    use.virtual_weight += 1;
+    use.finest = std::min(use.finest, footprint);
+    return shade_virtual(patch, ray, spread, depth, rng, scratch);
   }
   if (!hit.valid()) return Rgb(0.0f);
   const uint32_t patch = patches_.patch_of(hit);
   if (nodes_[patch].texture >= 0) return shade_textured(patch, hit, ray, spread, depth, rng, scratch);
-  return shade_plain(patch, hit, ray, rng, scratch);
+  return shade_plain(patch, hit, ray, rng, scratch, emission || depth > 0);
 }
 
 }  // namespace loom::render

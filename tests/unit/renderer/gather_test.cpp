@@ -355,6 +355,55 @@ Vec2 rect_uv(const QuadSpec& q, Vec3 p) {
   return {dot(d, a) / dot(a, a), dot(d, b) / dot(b, b)};
 }
 
+// A lamp (Le 1) seen directly, tilted in the image so that its outline crosses
+// pixels at a slant, on black: each pixel's exact value is the share of it the
+// lamp covers, measured here by 64 x 64 points per pixel against the lamp's
+// rectangle (geometry alone). Over the outline pixels the gather's RMS error
+// must stay below 0.03 (the bound of 8 x 8 stratified rays: at most 16 strata
+// cut, each a Bernoulli of weight 1/64, sqrt(16 / 4) / 64 = 0.031), and the
+// interior and exterior exact. Regression: the 9 gathering samples estimated
+// the coverage themselves, sqrt(3 / 4) / 9 = 0.096 at most (measured before
+// the emission rays: 0.066; since: 0.014).
+TEST(GatherPlain, DirectlySeenLampOutlineHasTheExactCoverage) {
+  const float c = std::cos(0.5f), sn = std::sin(0.5f);
+  auto at = [&](float a, float b) { return Vec3{a * c - b * sn, a * sn + b * c, 0}; };
+  std::vector<QuadSpec> q;
+  q.push_back(facing(mat("lamp"), at(-0.5f, -0.3f), at(0.5f, -0.3f), at(0.5f, 0.3f), at(-0.5f, 0.3f), {0, 0, -1}));
+  constexpr int kSize = 24;
+  const Scene scene = parse_or_die(scene_text(camera_json({0, 0, -3}, {0, 0, 0}, 25, kSize),
+                                              R"("lamp": {"albedo": [0, 0, 0], "emission": [1, 1, 1]})", "", q));
+  const RadiositySolution sol = solve_or_die(scene, 1e-3);
+  const Gathered g = gather(scene, sol, gather_options(9));
+  const PinholeCamera camera(scene.camera, kSize, kSize);
+  double outline_sq = 0, inner_worst = 0;
+  int outline = 0;
+  for (int y = 0; y < kSize; ++y)
+    for (int x = 0; x < kSize; ++x) {
+      int covered = 0;
+      constexpr int m = 64;
+      for (int j = 0; j < m; ++j)
+        for (int i = 0; i < m; ++i) {
+          const Ray r = camera.ray(float(x) + (float(i) + 0.5f) / m, float(y) + (float(j) + 0.5f) / m);
+          const Vec3 p = r.origin + r.dir * (-r.origin.z / r.dir.z);
+          const float a = p.x * c + p.y * sn, b = -p.x * sn + p.y * c;
+          covered += std::fabs(a) < 0.5f && std::fabs(b) < 0.3f ? 1 : 0;
+        }
+      const double exact = double(covered) / (m * m), v = luminance(g.image.at(x, y));
+      if (covered == 0 || covered == m * m) {
+        inner_worst = std::max(inner_worst, std::fabs(v - exact));
+      } else {
+        outline_sq += (v - exact) * (v - exact);
+        ++outline;
+      }
+    }
+  const double rms = std::sqrt(outline_sq / std::max(outline, 1));
+  std::printf("lamp outline: %d pixels, RMS error of the coverage %.4f (bound 0.03); inside and outside worst %.2g\n",
+              outline, rms, inner_worst);
+  ASSERT_GT(outline, 40);
+  EXPECT_LT(rms, 0.03);
+  EXPECT_LT(inner_worst, 1e-5);
+}
+
 // A black plate hanging h = 0.01 over a grey floor (albedo 0.5) covers x < 0,
 // under a 2 x 2 lamp (Le 1) at H = 0.5 facing down: a floor point at distance d
 // beside the plate's edge sees the lamp where x >= d (1 - H / h) (the rays
