@@ -421,8 +421,10 @@ Rgb Gatherer::shade_virtual(const Slab& slab, uint32_t patch, const Ray& ray, fl
     if (shadows && total > 0) {
       const int rays = std::max(options_.self_shadow_rays, 1);
       for (int r = 0; r < rays; ++r) {
-        // The bin, by its weight.
-        float pick = shadow_rng.uniform() * total;
+        // The bin, by its weight: ray r draws from the r-th of `rays` equal
+        // parts of the weights' sum (stratified), so that two rays do not
+        // both land among the low bins the micro-geometry hides.
+        float pick = (float(r) + shadow_rng.uniform()) / float(rays) * total;
         size_t s = 0;
         while (s + 1 < sphere && (weight[s] <= 0 || pick >= weight[s])) {
           pick -= weight[s];
