@@ -46,6 +46,14 @@ struct ElementCells {
 // factor either way, so an element seen unoccluded gets exactly its light.
 inline void element_cells(const RadiosityNode& em, const std::array<Vec3, 4>& root, Vec3 centre, Vec3 x, Vec3 n,
                           ElementCells& out) {
+  // Wholly behind x's plane (the far side of most receivers): nothing.
+  bool above = false;
+  for (const Vec3& c : em.corners) above |= dot(c - x, n) > 0;
+  if (!above) {
+    out.total = out.weights = 0;
+    out.count = 0;
+    return;
+  }
   const float width = std::sqrt(em.area);
   const float distance = length(centre - x);
   int depth = 0;

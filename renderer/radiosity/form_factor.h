@@ -10,6 +10,29 @@
 
 namespace loom::render {
 
+// The angle atan2(y, x) in [0, pi] for y >= 0, by an odd polynomial for atan on
+// [0, 1] (least-squares minimax fit, 3.7e-8 rad in double; within float
+// rounding of std::atan2 in float) after folding the octant: Lambert's formula
+// takes four such angles per polygon, and std::atan2f was a sixth of a
+// gathered room's time.
+inline float angle_of(float y, float x) {
+  const float ax = std::fabs(x);
+  const bool steep = y > ax;
+  const float t = steep ? ax / y : (ax > 0 ? y / ax : 0.0f);
+  const float t2 = t * t;
+  float p = -0.0040545293722049625f;
+  p = p * t2 + 0.021862836204494f;
+  p = p * t2 - 0.05591217986915657f;
+  p = p * t2 + 0.09642189411793298f;
+  p = p * t2 - 0.1390862803667154f;
+  p = p * t2 + 0.19946565829985488f;
+  p = p * t2 - 0.3332986087163008f;
+  p = p * t2 + 0.9999993356382795f;
+  float a = p * t;
+  if (steep) a = 0.5f * kPi - a;
+  return x < 0 ? kPi - a : a;
+}
+
 // Form factor from a differential area at x (unit normal n) to the part of the
 // planar polygon `poly` above x's tangent plane (where n points), by Lambert's
 // formula: F = |sum over edges of angle(R_i, R_i+1) n . unit(R_i x R_i+1)| / (2 pi),
@@ -48,7 +71,7 @@ inline float point_polygon_form_factor(Vec3 x, Vec3 n, const std::array<Vec3, 4>
     const Vec3 c = cross(a, b);
     const float len = length(c);
     if (!(len > 0)) continue;
-    sum += std::atan2(len, dot(a, b)) * dot(c, n) / len;
+    sum += angle_of(len, dot(a, b)) * dot(c, n) / len;
   }
   return std::min(std::fabs(sum) * (0.5f * kInvPi), 1.0f);
 }
