@@ -360,6 +360,13 @@ Rgb Gatherer::shade_virtual(const Slab& slab, uint32_t patch, const Ray& ray, fl
     add_gathering(leaf, nullptr, g, x, facing, listed, rng, [&](Vec3, Vec3 wd, Vec3 y, uint32_t emitter_root) {
       return shadows && !micro_visible(wd) ? 0.0f : scene_transmission(wd, y, emitter_root);
     });
+    // F_i of the listed light: F_i is per unit irradiance on a plane facing
+    // the light, so an element brings the integral of its radiance times F_i
+    // over the solid angle it fills. Points drawn by the form factor toward
+    // either side of the tile's plane (F_i covers the sphere: light through
+    // holes inter-reflects too) weigh each direction by its cosine there,
+    // which the estimate divides out; F_i falls to 0 at the plane's horizon,
+    // so the ratio stays bounded.
     for (size_t k = 0; f && k < g.list.size(); ++k) {
       const uint32_t j = g.list[k];
       const RadiosityNode& em = nodes_[j];
@@ -367,25 +374,29 @@ Rgb Gatherer::shade_virtual(const Slab& slab, uint32_t patch, const Ray& ray, fl
       const Vec3 away = x - centre;
       const Rgb l = sol_.radiance_toward(j, dot(away, em.normal) >= 0 ? 0 : 1, normalize(away));
       if (!(l.max_component() > 0)) continue;
-      const Vec3 facing_it = normalize(centre - x);
-      ElementCells cells;
-      element_cells(em, centre, x, facing_it, cells);
-      const float toward = cells.total;
-      if (!(toward > 0)) continue;
-      for (int r = 0; r < list_rays; ++r) {
-        Vec3 y;
-        if (!point_by_form_factor(em, cells, x, facing_it, fi_rng, y)) continue;
-        const Vec3 wd = normalize(y - x);
-        const float seen = scene_transmission(wd, y, em.root);
-        if (!(seen > 0)) continue;
-        // F_i was baked at the bins' centre directions: read between them.
-        const HemisphereBins::Bilinear b = tx.tables->bins.sphere_bilinear(to_local(leaf, wd));
-        Rgb fd(0.0f);
-        for (int c = 0; c < 4; ++c) {
-          const float* fs = f + 3 * size_t(b.bins[c]);
-          fd += Rgb(fs[0], fs[1], fs[2]) * b.weights[c];
+      for (int side = 0; side < 2; ++side) {
+        const Vec3 plane = side == 0 ? leaf.normal : -leaf.normal;
+        ElementCells cells;
+        element_cells(em, centre, x, plane, cells);
+        const float ff = cells.total;
+        if (!(ff > 0)) continue;
+        for (int r = 0; r < list_rays; ++r) {
+          Vec3 y;
+          if (!point_by_form_factor(em, cells, x, plane, fi_rng, y)) continue;
+          const Vec3 wd = normalize(y - x);
+          const float cosine = dot(plane, wd);
+          if (!(cosine > 0)) continue;
+          const float seen = scene_transmission(wd, y, em.root);
+          if (!(seen > 0)) continue;
+          // F_i was baked at the bins' centre directions: read between them.
+          const HemisphereBins::Bilinear b = tx.tables->bins.sphere_bilinear(to_local(leaf, wd));
+          Rgb fd(0.0f);
+          for (int c = 0; c < 4; ++c) {
+            const float* fs = f + 3 * size_t(b.bins[c]);
+            fd += Rgb(fs[0], fs[1], fs[2]) * b.weights[c];
+          }
+          inter += l * fd * (kPi * ff * seen / (cosine * float(list_rays)));
         }
-        inter += l * fd * (kPi * toward * seen / float(list_rays));
       }
     }
     const Vec3 facing_local = to_local(leaf, facing);
