@@ -1233,6 +1233,51 @@ TEST(GatherVirtual, LitWallOfEverySampleMatchesTheExplicitPathTracer) {
   fs::remove_all(dir);
 }
 
+// Proves virtual ray tracing reads the inter-reflected light of a large, near
+// emitter on the gathering list: a 2 x 2 wicker wall (4 x 4 tiles) 0.3 over an
+// emitting floor (Le 1, 4 x 4, albedo 0) that reaches under it to both sides,
+// nothing else, against the explicit path tracer: the image mean within 1%
+// plus four standard errors. F_i is per unit irradiance on a plane facing the
+// light, so the floor brings the integral of its radiance times F_i over the
+// solid angle it fills; it was read as the form factor toward a plane facing
+// the floor's centre times F_i of one direction, which lost the light of the
+// floor's far and near parts and all of it behind that plane (through the
+// holes): -2.4% here (another wall, 96 x 72 with the full pack: -2.45%, its
+// inter-reflected light -56%); since -0.9% (-0.2%, -0.5%).
+TEST(GatherVirtual, WallOnAnEmittingFloorGetsItsInterreflectedLight) {
+  if (!fs::exists(kBake)) GTEST_SKIP() << "loom-bake is not built";
+  const fs::path dir = fs::path(::testing::TempDir()) / fmt::format("loom_floor_wall_{}", ::getpid());
+  fs::create_directories(dir);
+  const fs::path pack = dir / "wicker.btfpack";
+  std::string err;
+  // 8 x 8 bins: 4 x 4 leave F_i's own bins too coarse (-1.9% with a floor
+  // that stops under the wall).
+  ASSERT_EQ(test::run_bake(kBake, kSamples / "wicker.obj", pack, test::test_bake_options(8, 16), &err), 0) << err;
+  const Scene scene = parse_or_die(fmt::format(R"({{
+    "camera": {{"eye": [0, -0.2, 1.2], "look_at": [0, 0, 0], "up": [0, 1, 0], "fov_y_deg": 50, "width": 48, "height": 36}},
+    "materials": {{"floor": {{"albedo": [0, 0, 0], "emission": [1, 1, 1]}}}},
+    "textures": {{"t": {{"pack": "{}"}}}},
+    "objects": [
+      {{"type": "quad", "texture": "t", "repeat": [4, 4], "vertices": [[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]]}},
+      {{"type": "quad", "material": "floor", "vertices": [[-2, -1.3, -2], [-2, -1.3, 2], [2, -1.3, 2], [2, -1.3, -2]]}}
+    ]}})", pack.string()));
+  const RadiositySolution sol = solve_or_die(scene, 1e-3, 4);
+  const auto gathered = gather_two_seeds(scene, sol, gather_options(64), 1);
+  const double g[2] = {image_mean(gathered[0].image), image_mean(gathered[1].image)};
+  EXPECT_GT(stat(gathered[0].stats, "gather/textures/t/virtual_weight"), 0.999);
+  const Traced ref = path_trace(scene, 256, 7);
+  const double p = image_mean(ref.image);
+  double var = 0;
+  for (const Rgb& v : ref.variance.pixels()) var += double(v.r + v.g + v.b) / 9.0;
+  const double sigma_path = std::sqrt(var) / double(ref.image.pixels().size()) / p;
+  const double sigma_gather = std::fabs(g[0] - g[1]) / 2.0 / p;
+  const double ratio = 0.5 * (g[0] + g[1]) / p;
+  std::printf("wicker wall on an emitting floor: gather / path %.4f (path sigma %.4f, gather sigma %.4f)\n", ratio,
+              sigma_path, sigma_gather);
+  EXPECT_NEAR(ratio, 1.0, 0.01 + 4 * std::hypot(sigma_path, sigma_gather));
+  fs::remove_all(dir);
+}
+
 // Proves F_i read between the bins' centres falls to 0 at the horizon, as the
 // light a periodic tiling lets into its grooves does: a brick wall (8 x 8
 // bins) lit by a lamp standing at its side, 1 to 18 degrees above the wall's
