@@ -191,11 +191,13 @@ std::string room(const std::string& camera, const std::string& texture, const st
 // -0.5% / -2.5% / +0.3% / -3.0%, the wicker torus's quarters -3.3%, -0.2%,
 // -2.4%, +0.2% (with the slab tops -1.4%, -0.2%, +1.3%, +1.0%). The
 // cylinders' quarters: brick +1.5%, +0.6%, -0.7%, +0.4% (+4.2% in the first
-// before F_i fell to 0 at the horizon); wicker -2.1%, +2.2%, -3.4%, +0.9%
+// before F_i fell to 0 at the horizon); wicker -2.1%, +2.2%, -3.5%, +1.2%
 // (-3.7%, +1.1%, -3.3%, +0.3% before that and the low lamp's cells,
-// docs/design.md §6.3): its left quarters, where the lamp's light grazes the
-// surface, are not understood yet, so the wicker is held to 4% plus four
-// standard errors, not 2%.
+// docs/design.md §6.3): its left quarters, away from the lamp, are lit mostly
+// by the floor and wall, whose binned light onto a holed texture reads about
+// 5% low (docs/design.md §10; with them black the lamp's light alone reads
+// -1.4%, +2.2%, -2.7%, +2.1%), so the wicker is held to 4% plus four standard
+// errors, not 2%.
 TEST(GatherMesh, CylinderAndTorusMatchTheExplicitPathTracer) {
   REQUIRE_FIXTURE();
   constexpr int kW = 96, kH = 72;
