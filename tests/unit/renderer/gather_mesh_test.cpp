@@ -194,7 +194,7 @@ std::string room(const std::string& camera, const std::string& texture, const st
 // before F_i fell to 0 at the horizon); wicker -2.1%, +2.2%, -3.5%, +1.2%
 // (-3.7%, +1.1%, -3.3%, +0.3% before that and the low lamp's cells,
 // docs/design.md §6.3): its left quarters, away from the lamp, are lit mostly
-// by the floor and wall, whose binned light onto a holed texture reads about
+// by the floor and wall, whose light onto a holed texture reads about
 // 5% low (docs/design.md §10; with them black the lamp's light alone reads
 // -1.4%, +2.2%, -2.7%, +2.1%), so the wicker is held to 4% plus four standard
 // errors, not 2%.
