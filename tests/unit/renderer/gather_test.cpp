@@ -1171,6 +1171,32 @@ std::string lit_wall_scene(const fs::path& pack, float elevation) {
     ]}})", pack.string(), vec_json(lamp[0]), vec_json(lamp[1]), vec_json(lamp[2]), vec_json(lamp[3]));
 }
 
+// The gathered image's mean (two seeds of 64 spp, every sub-pixel virtually
+// ray traced) over the explicit path tracer's (256 spp), with the standard
+// errors of either side (the path tracer's from its pixel variances, the
+// gathering's from its two seeds), relative to the path tracer's mean.
+struct MeanAgainstPath {
+  double ratio = 0, sigma_path = 0, sigma_gather = 0;
+};
+
+MeanAgainstPath mean_against_path(const Scene& scene, const RadiositySolution& sol) {
+  const auto gathered = gather_two_seeds(scene, sol, gather_options(64), 1);
+  double g[2];
+  for (int k = 0; k < 2; ++k) {
+    EXPECT_GT(stat(gathered[size_t(k)].stats, "gather/textures/t/virtual_weight"), 0.999);
+    g[k] = image_mean(gathered[size_t(k)].image);
+  }
+  const Traced ref = path_trace(scene, 256, 7);
+  const double p = image_mean(ref.image);
+  double var = 0;
+  for (const Rgb& v : ref.variance.pixels()) var += double(v.r + v.g + v.b) / 9.0;
+  MeanAgainstPath r;
+  r.sigma_path = std::sqrt(var) / double(ref.image.pixels().size()) / p;
+  r.sigma_gather = std::fabs(g[0] - g[1]) / 2.0 / p;
+  r.ratio = 0.5 * (g[0] + g[1]) / p;
+  return r;
+}
+
 // Proves virtual ray tracing shades a lit wall as its explicit form does, for
 // every bundled sample, lit from 60 and from 25 degrees: the image mean (the
 // wall, and the black behind its holes) within 1% of the explicit path
@@ -1210,23 +1236,10 @@ TEST(GatherVirtual, LitWallOfEverySampleMatchesTheExplicitPathTracer) {
       SCOPED_TRACE(fmt::format("{} lit from {} degrees", name, elevation));
       const Scene scene = parse_or_die(lit_wall_scene(pack, elevation));
       const RadiositySolution sol = solve_or_die(scene, 1e-3, 4);
-      double g[2];
-      const auto gathered = gather_two_seeds(scene, sol, gather_options(64), 1);
-      for (int k = 0; k < 2; ++k) {
-        EXPECT_GT(stat(gathered[size_t(k)].stats, "gather/textures/t/virtual_weight"), 0.999);
-        g[k] = image_mean(gathered[size_t(k)].image);
-      }
-      const Traced ref = path_trace(scene, 256, 7);
-      const double p = image_mean(ref.image);
-      double var = 0;
-      for (const Rgb& v : ref.variance.pixels()) var += double(v.r + v.g + v.b) / 9.0;
-      const double n = double(ref.image.pixels().size());
-      const double sigma_path = std::sqrt(var) / n / p;
-      const double sigma_gather = std::fabs(g[0] - g[1]) / std::sqrt(2.0) / std::sqrt(2.0) / p;
-      const double ratio = 0.5 * (g[0] + g[1]) / p;
+      const MeanAgainstPath m = mean_against_path(scene, sol);
       std::printf("lit wall, %s from %.0f degrees: gather / path %.4f (path sigma %.4f, gather sigma %.4f)\n", name,
-                  double(elevation), ratio, sigma_path, sigma_gather);
-      EXPECT_NEAR(ratio, 1.0, 0.01 + 4 * std::hypot(sigma_path, sigma_gather));
+                  double(elevation), m.ratio, m.sigma_path, m.sigma_gather);
+      EXPECT_NEAR(m.ratio, 1.0, 0.01 + 4 * std::hypot(m.sigma_path, m.sigma_gather));
     }
   }
   std::printf("lit walls: %.2f s\n", seconds_since(t0));
@@ -1262,19 +1275,10 @@ TEST(GatherVirtual, WallOnAnEmittingFloorGetsItsInterreflectedLight) {
       {{"type": "quad", "material": "floor", "vertices": [[-2, -1.3, -2], [-2, -1.3, 2], [2, -1.3, 2], [2, -1.3, -2]]}}
     ]}})", pack.string()));
   const RadiositySolution sol = solve_or_die(scene, 1e-3, 4);
-  const auto gathered = gather_two_seeds(scene, sol, gather_options(64), 1);
-  const double g[2] = {image_mean(gathered[0].image), image_mean(gathered[1].image)};
-  EXPECT_GT(stat(gathered[0].stats, "gather/textures/t/virtual_weight"), 0.999);
-  const Traced ref = path_trace(scene, 256, 7);
-  const double p = image_mean(ref.image);
-  double var = 0;
-  for (const Rgb& v : ref.variance.pixels()) var += double(v.r + v.g + v.b) / 9.0;
-  const double sigma_path = std::sqrt(var) / double(ref.image.pixels().size()) / p;
-  const double sigma_gather = std::fabs(g[0] - g[1]) / 2.0 / p;
-  const double ratio = 0.5 * (g[0] + g[1]) / p;
-  std::printf("wicker wall on an emitting floor: gather / path %.4f (path sigma %.4f, gather sigma %.4f)\n", ratio,
-              sigma_path, sigma_gather);
-  EXPECT_NEAR(ratio, 1.0, 0.01 + 4 * std::hypot(sigma_path, sigma_gather));
+  const MeanAgainstPath m = mean_against_path(scene, sol);
+  std::printf("wicker wall on an emitting floor: gather / path %.4f (path sigma %.4f, gather sigma %.4f)\n", m.ratio,
+              m.sigma_path, m.sigma_gather);
+  EXPECT_NEAR(m.ratio, 1.0, 0.01 + 4 * std::hypot(m.sigma_path, m.sigma_gather));
   fs::remove_all(dir);
 }
 
