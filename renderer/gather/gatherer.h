@@ -181,6 +181,12 @@ class Gatherer {
   template <typename Visible>
   void add_gathering(const RadiosityNode& node, const HemisphereBins* bins, const LeafGather& g, Vec3 x, Vec3 n,
                      Rgb* incoming, Rng& rng, Visible&& visible) const;
+  // Draws `--gather-rays` points of every listed element a side of the plane
+  // through x (normal n) that sees it, by the element's form factor toward
+  // that side, and calls visit(side, side's normal, direction, point, the
+  // element's root, its radiance toward x, that form factor).
+  template <typename Visit>
+  void sample_list(const LeafGather& g, Vec3 x, Vec3 n, Rng& rng, Visit&& visit) const;
   // What arrives at x (on its side `normal`) from y through the scene, passing
   // through initial patches `skip` and `root` (the ends' own).
   float scene_visibility(Vec3 x, Vec3 normal, Vec3 y, uint32_t skip, uint32_t root, GatherCounters& counters) const {
@@ -234,9 +240,8 @@ class Gatherer {
       elements_total_{0}, build_ns_{0}, cells_total_{0};
 };
 
-template <typename Visible>
-void Gatherer::add_gathering(const RadiosityNode& node, const HemisphereBins* hb, const LeafGather& g, Vec3 x, Vec3 n,
-                             Rgb* incoming, Rng& rng, Visible&& visible) const {
+template <typename Visit>
+void Gatherer::sample_list(const LeafGather& g, Vec3 x, Vec3 n, Rng& rng, Visit&& visit) const {
   const int rays = std::max(options_.gather_rays, 1);
   for (uint32_t j : g.list) {
     const RadiosityNode& em = nodes_[j];
@@ -246,8 +251,8 @@ void Gatherer::add_gathering(const RadiosityNode& node, const HemisphereBins* hb
     if (!(l.max_component() > 0)) continue;
     for (int side = 0; side < 2; ++side) {
       // The unoccluded part exactly (the form factor to the element, bounded
-      // however near it is), its visibility by rays to points of it drawn by
-      // their share of that form factor.
+      // however near it is), rays to points of it drawn by their share of
+      // that form factor.
       const Vec3 normal = side == 0 ? n : -n;
       ElementCells cells;
       element_cells(em, centre, x, normal, cells);
@@ -256,19 +261,27 @@ void Gatherer::add_gathering(const RadiosityNode& node, const HemisphereBins* hb
       for (int r = 0; r < rays; ++r) {
         Vec3 y;
         if (!point_by_form_factor(em, cells, x, normal, rng, y)) continue;
-        const Vec3 wd = normalize(y - x);
-        const float v = visible(normal, wd, y, em.root);
-        if (!(v > 0)) continue;
-        size_t slot = size_t(side);
-        if (hb) {
-          Vec3 local = to_local(node, wd);
-          local.z = side == 0 ? std::fabs(local.z) : -std::fabs(local.z);
-          slot = size_t(side) * size_t(node.bins) + size_t(hb->bin_of(local));
-        }
-        incoming[slot] += l * (kPi * ff * v / float(rays));
+        visit(side, normal, normalize(y - x), y, em.root, l, ff);
       }
     }
   }
+}
+
+template <typename Visible>
+void Gatherer::add_gathering(const RadiosityNode& node, const HemisphereBins* hb, const LeafGather& g, Vec3 x, Vec3 n,
+                             Rgb* incoming, Rng& rng, Visible&& visible) const {
+  const int rays = std::max(options_.gather_rays, 1);
+  sample_list(g, x, n, rng, [&](int side, Vec3 normal, Vec3 wd, Vec3 y, uint32_t root, const Rgb& l, float ff) {
+    const float v = visible(normal, wd, y, root);
+    if (!(v > 0)) return;
+    size_t slot = size_t(side);
+    if (hb) {
+      Vec3 local = to_local(node, wd);
+      local.z = side == 0 ? std::fabs(local.z) : -std::fabs(local.z);
+      slot = size_t(side) * size_t(node.bins) + size_t(hb->bin_of(local));
+    }
+    incoming[slot] += l * (kPi * ff * v / float(rays));
+  });
 }
 
 }  // namespace loom::render

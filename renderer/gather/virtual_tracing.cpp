@@ -367,38 +367,21 @@ Rgb Gatherer::shade_virtual(const Slab& slab, uint32_t patch, const Ray& ray, fl
     // holes inter-reflects too) weigh each direction by its cosine there,
     // which the estimate divides out; F_i falls to 0 at the plane's horizon,
     // so the ratio stays bounded.
-    for (size_t k = 0; f && k < g.list.size(); ++k) {
-      const uint32_t j = g.list[k];
-      const RadiosityNode& em = nodes_[j];
-      const Vec3 centre = node_centroid(nodes_, em);
-      const Vec3 away = x - centre;
-      const Rgb l = sol_.radiance_toward(j, dot(away, em.normal) >= 0 ? 0 : 1, normalize(away));
-      if (!(l.max_component() > 0)) continue;
-      for (int side = 0; side < 2; ++side) {
-        const Vec3 plane = side == 0 ? leaf.normal : -leaf.normal;
-        ElementCells cells;
-        element_cells(em, centre, x, plane, cells);
-        const float ff = cells.total;
-        if (!(ff > 0)) continue;
-        for (int r = 0; r < list_rays; ++r) {
-          Vec3 y;
-          if (!point_by_form_factor(em, cells, x, plane, fi_rng, y)) continue;
-          const Vec3 wd = normalize(y - x);
-          const float cosine = dot(plane, wd);
-          if (!(cosine > 0)) continue;
-          const float seen = scene_transmission(wd, y, em.root);
-          if (!(seen > 0)) continue;
-          // F_i was baked at the bins' centre directions: read between them.
-          const HemisphereBins::Bilinear b = tx.tables->bins.sphere_bilinear(to_local(leaf, wd));
-          Rgb fd(0.0f);
-          for (int c = 0; c < 4; ++c) {
-            const float* fs = f + 3 * size_t(b.bins[c]);
-            fd += Rgb(fs[0], fs[1], fs[2]) * b.weights[c];
-          }
-          inter += l * fd * (kPi * ff * seen / (cosine * float(list_rays)));
-        }
+    auto add_listed_fi = [&](int, Vec3 plane, Vec3 wd, Vec3 y, uint32_t emitter_root, const Rgb& l, float ff) {
+      const float cosine = dot(plane, wd);
+      if (!(cosine > 0)) return;
+      const float seen = scene_transmission(wd, y, emitter_root);
+      if (!(seen > 0)) return;
+      // F_i was baked at the bins' centre directions: read between them.
+      const HemisphereBins::Bilinear b = tx.tables->bins.sphere_bilinear(to_local(leaf, wd));
+      Rgb fd(0.0f);
+      for (int c = 0; c < 4; ++c) {
+        const float* fs = f + 3 * size_t(b.bins[c]);
+        fd += Rgb(fs[0], fs[1], fs[2]) * b.weights[c];
       }
-    }
+      inter += l * fd * (kPi * ff * seen / (cosine * float(list_rays)));
+    };
+    if (f) sample_list(g, x, leaf.normal, fi_rng, add_listed_fi);
     const Vec3 facing_local = to_local(leaf, facing);
     // Sums over the incoming bins of the mean radiance times the bin's
     // cosine-weighted solid angle on the micro-surface's facing side and on its

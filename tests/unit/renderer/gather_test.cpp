@@ -428,49 +428,46 @@ TEST(GatherPlain, LightBesideAContactEdgeFollowsTheExactProfile) {
       camera_json({0.05f, 0.3f, 0}, {0.05f, 0, 0}, 22.6f, kSize, {0, 0, 1}),
       R"("floor": {"albedo": [0.5, 0.5, 0.5]}, "black": {"albedo": [0, 0, 0]}, "lamp": {"albedo": [0, 0, 0], "emission": [1, 1, 1]})",
       "", q));
-  const RadiositySolution sol = solve_or_die(scene, 1e-3);
-  for (const double eps_gather : {0.1, 0.03}) {
-  GatherOptions o = gather_options(16);
-  o.eps_gather = eps_gather;
-  const Gathered g = gather(scene, sol, o);
-  // The exact radiance over each pixel, at 4 x 4 points of it (the profile is
-  // steep for a pixel's width next to the edge).
+  // The exact radiance over each pixel column (its middle half of rows), at
+  // 4 x 4 points of each pixel (the profile is steep for a pixel's width next
+  // to the edge); columns that reach the plate's top are left out.
   const PinholeCamera camera(scene.camera, kSize, kSize);
-  auto exact_at = [&](float px, float py, float& d) {
-    const Ray r = camera.ray(px, py);
-    const Vec3 p = r.origin + r.dir * (-r.origin.y / r.dir.y);
-    d = p.x;
-    const float cut = std::max(-1.0f, d * (1 - kH / kPlate));
-    const std::array<Vec3, 4> lit = {Vec3{cut, kH, -1}, Vec3{1, kH, -1}, Vec3{1, kH, 1}, Vec3{cut, kH, 1}};
-    return 0.5 * double(point_polygon_form_factor(p, Vec3{0, 1, 0}, lit));
-  };
-  double worst = 0, worst_d = 0;
-  int columns = 0;
-  for (int x = 0; x < kSize; ++x) {
-    double sum = 0, exact = 0;
-    float d = 0, nearest = 1;
-    for (int y = kSize / 4; y < 3 * kSize / 4; ++y) {
-      sum += luminance(g.image.at(x, y));
+  std::vector<double> exact(kSize, 0.0);
+  std::vector<float> nearest(kSize, 1.0f);
+  for (int x = 0; x < kSize; ++x)
+    for (int y = kSize / 4; y < 3 * kSize / 4; ++y)
       for (int j = 0; j < 4; ++j)
         for (int i = 0; i < 4; ++i) {
-          exact += exact_at(float(x) + (float(i) + 0.5f) / 4, float(y) + (float(j) + 0.5f) / 4, d) / 16;
-          nearest = std::min(nearest, d);
+          const Ray r = camera.ray(float(x) + (float(i) + 0.5f) / 4, float(y) + (float(j) + 0.5f) / 4);
+          const Vec3 p = r.origin + r.dir * (-r.origin.y / r.dir.y);
+          const float cut = std::max(-1.0f, p.x * (1 - kH / kPlate));
+          const std::array<Vec3, 4> lit = {Vec3{cut, kH, -1}, Vec3{1, kH, -1}, Vec3{1, kH, 1}, Vec3{cut, kH, 1}};
+          exact[size_t(x)] += 0.5 * double(point_polygon_form_factor(p, Vec3{0, 1, 0}, lit)) / 16;
+          nearest[size_t(x)] = std::min(nearest[size_t(x)], p.x);
         }
+  const RadiositySolution sol = solve_or_die(scene, 1e-3);
+  for (const double eps_gather : {0.1, 0.03}) {
+    GatherOptions o = gather_options(16);
+    o.eps_gather = eps_gather;
+    const Gathered g = gather(scene, sol, o);
+    double worst = 0, worst_d = 0;
+    int columns = 0;
+    for (int x = 0; x < kSize; ++x) {
+      if (nearest[size_t(x)] < 0.0005f) continue;
+      double sum = 0;
+      for (int y = kSize / 4; y < 3 * kSize / 4; ++y) sum += luminance(g.image.at(x, y));
+      ++columns;
+      const double error = std::fabs(sum / exact[size_t(x)] - 1.0);
+      if (error > worst) {
+        worst = error;
+        worst_d = double(nearest[size_t(x)]);
+      }
     }
-    // Whole pixels of floor only (not the plate's top).
-    if (nearest < 0.0005f) continue;
-    ++columns;
-    const double error = std::fabs(sum / exact - 1.0);
-    if (error > worst) {
-      worst = error;
-      worst_d = double(nearest);
-    }
-  }
-  std::printf("floor beside a plate 1 cm over it, eps_gather %g: %d columns, worst error against the exact profile %.4f at d = "
-              "%.4f\n",
-              eps_gather, columns, worst, worst_d);
-  ASSERT_GT(columns, 30);
-  EXPECT_LT(worst, 0.5 * eps_gather + 0.01);
+    std::printf("floor beside a plate 1 cm over it, eps_gather %g: %d columns, worst error against the exact profile "
+                "%.4f at d = %.4f\n",
+                eps_gather, columns, worst, worst_d);
+    ASSERT_GT(columns, 30);
+    EXPECT_LT(worst, 0.5 * eps_gather + 0.01);
   }
 }
 
