@@ -180,9 +180,9 @@ Result<Image> render_gather(const Scene& scene, const RadiositySolution& solutio
   });
   const Timer timer;
   // Emitters seen directly by the camera: a pixel across an emitter's outline
-  // (a lamp's edge, 1000 times brighter than the ceiling beside it) would
-  // carry the noise of its spp samples' coverage of the emitter, most of a
-  // room's relative MSE at 9 spp. What the pixel corners see decides which
+  // (a lamp's edge, over a hundred times brighter than the ceiling beside it)
+  // would carry the noise of its spp samples' coverage of the emitter, most of
+  // a room's relative MSE at 9 spp. What the pixel corners see decides which
   // pixels are across an outline (geometry alone, not the pixel's samples,
   // so either estimate is unbiased); in those, kEdgeEmissionRays stratified
   // rays that only look for a directly seen emitter estimate its emission,
