@@ -1152,20 +1152,28 @@ namespace {
 // 0.3 lamp (Le 20) 2 away from its centre at `elevation` degrees above the
 // wall's plane and facing it, nothing else; the camera 1.2 in front (every
 // sub-pixel virtually ray traced).
+// The 2 x 2 wall of `pack` and the camera 1.2 in front of it, with one more
+// quad at `corners` of material `name` (its JSON object `body`).
+std::string wall_scene(const fs::path& pack, const std::string& name, const std::string& body,
+                       const std::array<Vec3, 4>& corners) {
+  return fmt::format(R"({{
+    "camera": {{"eye": [0, -0.2, 1.2], "look_at": [0, 0, 0], "up": [0, 1, 0], "fov_y_deg": 50, "width": 48, "height": 36}},
+    "materials": {{"{0}": {1}}},
+    "textures": {{"t": {{"pack": "{2}"}}}},
+    "objects": [
+      {{"type": "quad", "texture": "t", "repeat": [4, 4], "vertices": [[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]]}},
+      {{"type": "quad", "material": "{0}", "vertices": [{3}, {4}, {5}, {6}]}}
+    ]}})", name, body, pack.string(), vec_json(corners[0]), vec_json(corners[1]), vec_json(corners[2]),
+                     vec_json(corners[3]));
+}
+
 std::string lit_wall_scene(const fs::path& pack, float elevation) {
   const float e = elevation * kPi / 180.0f;
   const Vec3 d(0, std::cos(e), std::sin(e));
   const Vec3 c = d * 2.0f, u(0.15f, 0, 0), v = Vec3(0, d.z, -d.y) * 0.15f;
   // Corners ordered so that the lamp's front, (v1 - v0) x (v3 - v0), faces the wall.
-  const std::array<Vec3, 4> lamp = {c - u - v, c - u + v, c + u + v, c + u - v};
-  return fmt::format(R"({{
-    "camera": {{"eye": [0, -0.2, 1.2], "look_at": [0, 0, 0], "up": [0, 1, 0], "fov_y_deg": 50, "width": 48, "height": 36}},
-    "materials": {{"lamp": {{"albedo": [0, 0, 0], "emission": [20, 20, 20]}}}},
-    "textures": {{"t": {{"pack": "{}"}}}},
-    "objects": [
-      {{"type": "quad", "texture": "t", "repeat": [4, 4], "vertices": [[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]]}},
-      {{"type": "quad", "material": "lamp", "vertices": [{}, {}, {}, {}]}}
-    ]}})", pack.string(), vec_json(lamp[0]), vec_json(lamp[1]), vec_json(lamp[2]), vec_json(lamp[3]));
+  return wall_scene(pack, "lamp", R"({"albedo": [0, 0, 0], "emission": [20, 20, 20]})",
+                    {c - u - v, c - u + v, c + u + v, c + u - v});
 }
 
 // The gathered image's mean (two seeds of 64 spp, every sub-pixel virtually
@@ -1263,14 +1271,9 @@ TEST(GatherVirtual, WallOnAnEmittingFloorGetsItsInterreflectedLight) {
   // 8 x 8 bins: 4 x 4 leave F_i's own bins too coarse (-1.9% with a floor
   // that stops under the wall).
   ASSERT_EQ(test::run_bake(kBake, kSamples / "wicker.obj", pack, test::test_bake_options(8, 16), &err), 0) << err;
-  const Scene scene = parse_or_die(fmt::format(R"({{
-    "camera": {{"eye": [0, -0.2, 1.2], "look_at": [0, 0, 0], "up": [0, 1, 0], "fov_y_deg": 50, "width": 48, "height": 36}},
-    "materials": {{"floor": {{"albedo": [0, 0, 0], "emission": [1, 1, 1]}}}},
-    "textures": {{"t": {{"pack": "{}"}}}},
-    "objects": [
-      {{"type": "quad", "texture": "t", "repeat": [4, 4], "vertices": [[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]]}},
-      {{"type": "quad", "material": "floor", "vertices": [[-2, -1.3, -2], [-2, -1.3, 2], [2, -1.3, 2], [2, -1.3, -2]]}}
-    ]}})", pack.string()));
+  const Scene scene = parse_or_die(wall_scene(pack, "floor", R"({"albedo": [0, 0, 0], "emission": [1, 1, 1]})",
+                                              {Vec3(-2, -1.3f, -2), Vec3(-2, -1.3f, 2), Vec3(2, -1.3f, 2),
+                                               Vec3(2, -1.3f, -2)}));
   const RadiositySolution sol = solve_or_die(scene, 1e-3, 4);
   const MeanAgainstPath m = mean_against_path(scene, sol);
   std::printf("wicker wall on an emitting floor: gather / path %.4f (path sigma %.4f, gather sigma %.4f)\n", m.ratio,
